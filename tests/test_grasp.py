@@ -8,6 +8,7 @@ from wastesort.grasp.antipodal import plan_antipodal
 from wastesort.grasp.candidate import GraspConstraints, grasp_frame, hand_collides
 from wastesort.grasp.center import plan_center
 from wastesort.grasp.hand import robotiq_2f85
+from wastesort.grasp.scorer import FEATURES
 from wastesort.sense.cloud import Plane
 
 FLOOR = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
@@ -238,7 +239,7 @@ def test_grasp_data_resumes_and_the_scorer_fits_from_it(tmp_path):
     # The two scenes above may both succeed; add rows of both outcomes to fit on.
     rows = [json.loads(line) for line in first.splitlines()]
     assert [row["trial"] for row in rows] == [0, 1]
-    feats = {k: 0.5 for k in ("points", "fill", "centred", "depth", "normals_across", "upright")}
+    feats = {k: 0.5 for k in FEATURES}
     with out.open("a") as f:
         for i, ok in enumerate([True, False, True, False]):
             row_feats = feats | {"bias": 1.0, "centred": 0.9 if ok else 0.1}
@@ -251,7 +252,7 @@ def test_grasp_data_resumes_and_the_scorer_fits_from_it(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["rows"] >= 4
-    assert len(json.loads(model.read_text())["weights"]) == 7
+    assert len(json.loads(model.read_text())["weights"]) == len(FEATURES)
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"trial": 0, "success": true, "features": {"points": 1}}\n')
     r = subprocess.run(

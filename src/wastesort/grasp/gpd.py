@@ -5,9 +5,10 @@
     3. for each sample p: the local reference frame F(p) = [n, b, a] from the normals within
        radius r: n the mean surface normal (the largest eigenvector of Σ nᵢnᵢᵀ), a the axis of
        minor principal curvature (the smallest one), b = a × n
-    4. hand search: for orientations θ about a (approach −n turned by θ) and offsets y along the
-       closing axis b, push the hand along its approach until it would collide (solved in
-       closed form, `push_depth`), back off one step; keep it if the closing region holds points
+    4. hand search: for orientations θ about a (approach −n turned by θ) and finger placements
+       y along the closing axis b, push the hand along its approach until it would collide
+       (solved in closed form for all placements at once, `push_depths`), back off one step;
+       keep it if the closing region holds points
     5. keep hands whose approach is within Θ of the allowed direction (top-down ± 30° here)
     6. score each hand and rank
 
@@ -44,7 +45,9 @@ class GpdSettings:
     samples: int = 40
     frame_radius_m: float = 0.015
     orientations: int = 9  # θ over [−90°, 90°] about the curvature axis
-    offsets_m: tuple[float, ...] = (-0.01, 0.0, 0.01)
+    # GPD's finger placements: the hand slid along its closing axis across most of its opening,
+    # so that a sample on a rim or an edge also yields the hand centred on the whole object.
+    offsets_m: tuple[float, ...] = (-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03)
     step_m: float = 0.005
     max_push_m: float = 0.12
 
@@ -63,10 +66,21 @@ def local_frames(p: np.ndarray, n: np.ndarray, samples: np.ndarray, radius: floa
     return out
 
 
+COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these units
+
+
 def hand_features(
-    X_WG: np.ndarray, p: np.ndarray, n: np.ndarray, width: float, hand: HandGeometry, c
+    X_WG: np.ndarray,
+    p: np.ndarray,
+    n: np.ndarray,
+    width: float,
+    hand: HandGeometry,
+    c: GraspConstraints,
+    p_WO: np.ndarray,
 ) -> np.ndarray | None:
-    """Features of the points in the closing region of an open hand, None if it is empty."""
+    """Features of the points in the closing region of an open hand, None if it is empty.
+    `p_WO` is the centroid of the object's points: a hand far from it along the fingers holds
+    the object's weight at a lever arm, and the pads' 3 N let it turn out of them."""
     p_G = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
     reach = hand.pad_reach(width)
     inside = (
@@ -83,8 +97,8 @@ def hand_features(
     centre = (x.max() + x.min()) / 2
     depth = (reach - p_G[inside, 2].min()) / hand.finger_depth
     across = float(np.abs(n[inside] @ X_WG[:3, 0]).mean())
-    a0 = np.asarray(c.approach_W, float)
-    upright = float(X_WG[:3, 2] @ (a0 / np.linalg.norm(a0)))
+    tilt = float(deviation_deg(X_WG[:3, 2], c)) / c.max_deviation_deg
+    p_GO = (p_WO - X_WG[:3, 3]) @ X_WG[:3, :3]
     return np.array(
         [
             np.log1p(k) / 5.0,
@@ -92,7 +106,9 @@ def hand_features(
             1.0 - abs(centre) / (width / 2),
             min(depth, 1.0),
             across,
-            upright,
+            tilt,
+            min(abs(p_GO[1]) / COM_SCALE_M, 3.0),
+            min(abs(p_GO[0]) / COM_SCALE_M, 3.0),
             1.0,
         ]
     )
@@ -107,33 +123,54 @@ def _rotate(v: np.ndarray, axis: np.ndarray, theta: float) -> np.ndarray:
     )
 
 
-def push_depth(
-    X_start: np.ndarray, p: np.ndarray, width: float, hand: HandGeometry, c: GraspConstraints
-) -> float:
-    """How far the open hand can move along its approach from X_start before a pad meets a
-    point, a point meets the hand behind the pads, or the pads reach the support (step 4's
-    hand search, solved in closed form instead of stepping)."""
-    p_G = (c.with_obstacles(p) - X_start[:3, 3]) @ X_start[:3, :3]
-    x, y, z = np.abs(p_G[:, 0]), np.abs(p_G[:, 1]), p_G[:, 2]
+def push_depths(
+    X_start: np.ndarray,
+    p_all: np.ndarray,
+    offsets: np.ndarray,
+    width: float,
+    hand: HandGeometry,
+    c: GraspConstraints,
+) -> np.ndarray:
+    """For the open hand at X_start slid by each of `offsets` along its closing axis: how far it
+    can move along its approach before a pad meets a point, a point meets the hand behind the
+    pads, or the pads reach the support; −1 where a pad already overlaps a point (step 4's hand
+    search, solved in closed form for all finger placements at once instead of stepping).
+    `p_all` holds the object's points and its neighbours'."""
+    p_G = (p_all - X_start[:3, 3]) @ X_start[:3, :3]
+    near = np.abs(p_G[:, 1]) <= hand.finger_width / 2
+    x = np.abs(p_G[near, 0][:, None] - offsets[None, :])  # (points, placements)
+    z = p_G[near, 2][:, None]
     reach = hand.pad_reach(width)
-    in_y = y <= hand.finger_width / 2
-    slab = in_y & (x >= width / 2) & (x <= width / 2 + hand.finger_thickness)
-    inner = in_y & (x < width / 2)
-    limits = [np.inf]
-    if slab.any():
-        ahead = z[slab] - reach  # a pad's leading edge meets the point after moving this far
-        if np.any((ahead < 0) & (ahead > -hand.finger_depth)):
-            return -1.0  # a pad already overlaps a point
-        limits.append(ahead[ahead >= 0].min() if np.any(ahead >= 0) else np.inf)
-    if inner.any():
-        limits.append((z[inner] - reach + hand.finger_depth + hand.palm_room).min())
+    slab = (x >= width / 2) & (x <= width / 2 + hand.finger_thickness)
+    ahead = np.where(slab, z - reach, np.inf)  # a pad's leading edge meets the point after this
+    overlap = np.any((ahead < 0) & (ahead > -hand.finger_depth), axis=0)
+    out = np.where(ahead >= 0, ahead, np.inf).min(axis=0, initial=np.inf)
+    inner = np.where(x < width / 2, z - reach + hand.finger_depth + hand.palm_room, np.inf)
+    out = np.minimum(out, inner.min(axis=0, initial=np.inf))
     if c.support is not None:
-        tips = X_start[:3, 3] + X_start[:3, 2] * reach
-        tips = tips + np.outer([-1, 1], X_start[:3, 0]) * (width / 2 + hand.finger_thickness)
         down = -(X_start[:3, 2] @ c.support.n)
         if down > 1e-6:
-            limits.append((c.support.height(tips).min() - c.clearance_m) / down)
-    return float(min(limits))
+            tip = X_start[:3, 3] + X_start[:3, 2] * reach
+            corners = tip + np.outer(
+                np.r_[
+                    offsets - width / 2 - hand.finger_thickness,
+                    offsets + width / 2 + hand.finger_thickness,
+                ],
+                X_start[:3, 0],
+            )
+            h = c.support.height(corners).reshape(2, -1).min(axis=0)
+            out = np.minimum(out, (h - c.clearance_m) / down)
+    return np.where(overlap, -1.0, out)
+
+
+def hand_orientations(F: np.ndarray, c: GraspConstraints, s: GpdSettings):
+    """(approach, closing) pairs for one sample's frame F = [n, b, a]: −n and b turned by θ
+    about the curvature axis a, those within Θ."""
+    normal, closing0, axis = F[:, 0], F[:, 1], F[:, 2]
+    for theta in np.linspace(-np.pi / 2, np.pi / 2, s.orientations):
+        approach = -_rotate(normal, axis, theta)
+        if deviation_deg(approach, c) <= c.max_deviation_deg:
+            yield approach, _rotate(closing0, axis, theta)
 
 
 def candidate_hands(
@@ -147,23 +184,20 @@ def candidate_hands(
 ):
     """Steps 4–5: collision-free hands with points in their closing region, as (X_WG, features)."""
     width = hand.max_stroke - 0.005
+    p_WO = p.mean(0)
+    p_all = c.with_obstacles(p)
+    offsets = np.asarray(s.offsets_m, float)
     for F, p_s in zip(frames, samples):
-        normal, closing0, axis = F[:, 0], F[:, 1], F[:, 2]
-        for theta in np.linspace(-np.pi / 2, np.pi / 2, s.orientations):
-            approach = -_rotate(normal, axis, theta)
-            if deviation_deg(approach, c) > c.max_deviation_deg:
-                continue
-            closing = _rotate(closing0, axis, theta)
-            for y in s.offsets_m:
-                # Start with the pads' leading edge just outside the surface, then push in.
-                start = p_s + closing * y - approach * (hand.pad_reach(width) + 0.01)
-                X0 = grasp_frame(start, approach, closing)
-                d = min(push_depth(X0, p, width, hand, c), s.max_push_m) - s.step_m
+        for approach, closing in hand_orientations(F, c, s):
+            # Start with the pads' leading edge just outside the surface, then push in.
+            X0 = grasp_frame(p_s - approach * (hand.pad_reach(width) + 0.01), approach, closing)
+            depths = np.minimum(push_depths(X0, p_all, offsets, width, hand, c), s.max_push_m)
+            for y, d in zip(offsets, depths - s.step_m):
                 if d < 0:
                     continue
                 X = X0.copy()
-                X[:3, 3] += approach * d
-                f = hand_features(X, p, n, width, hand, c)
+                X[:3, 3] += approach * d + X0[:3, 0] * y
+                f = hand_features(X, p, n, width, hand, c, p_WO)
                 if f is not None:
                     yield X, f
 

@@ -23,10 +23,12 @@ FEATURES = (
     "centred",  # 1 − |offset of their centre from the hand's| / half the opening
     "depth",  # how far they reach into the pads, over the pad depth
     "normals_across",  # mean |n · closing| of those points: pads meet surfaces face on
-    "upright",  # cos of the approach's angle to the allowed direction
+    "tilt",  # the approach's angle to the allowed direction, over the allowed deviation
+    "com_along_fingers",  # the object's centroid off the hand along the pads' width (/ 3 cm)
+    "com_across",  # and along the closing axis (/ 3 cm)
     "bias",
 )
-PRIOR_WEIGHTS = np.array([0.6, 1.0, 2.0, 1.5, 2.0, 1.0, -4.0])
+PRIOR_WEIGHTS = np.array([0.6, 1.0, 2.0, 1.5, 2.0, -1.0, -1.0, -0.5, -2.5])
 
 
 DEFAULT_SCORER = Path(__file__).resolve().parents[3] / "models" / "grasp_scorer.json"
