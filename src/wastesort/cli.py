@@ -17,7 +17,7 @@ import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
-from wastesort.errors import WastesortError  # noqa: E402
+from wastesort.errors import ConfigError, WastesortError  # noqa: E402
 
 app = typer.Typer(
     add_completion=False,
@@ -45,13 +45,15 @@ def report(result: dict, as_json: bool, title: str, skip: tuple[str, ...] = ()) 
     console.print(table)
 
 
-def trials_bar(label: str, total: int):
-    """A progress bar on stderr that leaves stdout to the result, and vanishes when done."""
+def with_bar(label: str, total: int, job):
+    """job(advance) under a progress bar on stderr that leaves stdout to the result and vanishes
+    when done; returns what job returns."""
     from rich.progress import Progress
 
     bar = Progress(transient=True, console=Console(stderr=True))
     task = bar.add_task(label, total=total)
-    return bar, lambda n: bar.advance(task, n)
+    with bar:
+        return job(lambda n: bar.advance(task, n))
 
 
 def user_errors(fn):
@@ -267,7 +269,6 @@ def grasp_cloud(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Plan grasps on a real depth camera's cloud: support plane removed, objects split."""
-    from wastesort.errors import ConfigError
     from wastesort.grasp.draw import draw_grasps
     from wastesort.grasp.hand import HANDS
     from wastesort.grasp.planners import PLANNERS
@@ -312,32 +313,37 @@ def grasp_data(
     seed: int = typer.Option(3000, help="Keep apart from the benchmark's seeds."),
     station: str = typer.Option("pedestals", help="pedestals | conveyor (heaps)"),
     explore: int = typer.Option(20, help="Pick at random among each scene's best N hands."),
+    workers: int = typer.Option(1, help="Processes running trials side by side."),
 ) -> None:
     """Execute GPD hand candidates in simulation and record their features and outcome."""
     from wastesort.bench.grasp import GraspBench, collect_outcomes
 
     cfg = GraspBench("gpd", station, trials, seed)
     cfg.validate()
-    bar, advance = trials_bar("grasp outcomes", trials)
-    with bar:
-        n = collect_outcomes(cfg, out, explore, advance)
+    n = with_bar(
+        "grasp outcomes", trials, lambda a: collect_outcomes(cfg, out, explore, a, workers)
+    )
     console.print(f"{n} new trials → {out}")
 
 
 @app.command("fit-grasp-scorer")
 @user_errors
 def fit_grasp_scorer(
-    data: Path = typer.Option(..., help="JSONL from `wastesort grasp-data`."),
+    data: list[Path] = typer.Option(..., help="JSONL from `wastesort grasp-data`; repeatable."),
     out: Path = typer.Option(Path("models/grasp_scorer.json"), help="Scorer to write."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Fit GPD's hand scorer (logistic, cross-validated) to simulated outcomes."""
+    import numpy as np
+
     from wastesort.grasp.scorer import cross_validate, fit_logistic, load_outcomes, save_scorer
 
-    X, y = load_outcomes(data)
+    parts = [load_outcomes(d) for d in data]
+    X, y = np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
     result = {"rows": len(y)} | cross_validate(X, y)
     w = fit_logistic(X, y)
-    save_scorer(out, w, result, f"wastesort fit-grasp-scorer --data {data.name}")
+    names = " ".join(f"--data {d.name}" for d in data)
+    save_scorer(out, w, result, f"wastesort fit-grasp-scorer {names}")
     report(result | {"out": str(out)}, as_json, "grasp scorer")
 
 
@@ -422,9 +428,7 @@ def bench_perception(
         vlm=VlmSettings(vlm_model, vlm_base_url, vlm_api_key),
     )
     detector, labeller = setup(cfg, model)
-    bar, advance = trials_bar("perception trials", trials)
-    with bar:
-        result = run(cfg, detector, labeller, advance)
+    result = with_bar("perception trials", trials, lambda a: run(cfg, detector, labeller, a))
     report(result, as_json, f"perception on {station} ({trials} trials, {classifier} labels)")
 
 
@@ -454,14 +458,91 @@ def bench_grasp(
         cfg.validate()
     results = []
     for cfg in cfgs:
-        bar, advance = trials_bar(f"{cfg.method} grasps", trials)
-        with bar:
-            results.append(run(cfg, model, advance, workers))
+        results.append(
+            with_bar(f"{cfg.method} grasps", trials, lambda a, c=cfg: run(c, model, a, workers))
+        )
     if as_json:
         print(json.dumps(results[0] if len(results) == 1 else {"runs": results}))
         return
     for r in results:
         report(r, False, f"{r['method']} grasps on {station} ({trials} trials)")
+
+
+@bench_app.command("toss")
+@user_errors
+def bench_toss(
+    trials: int = typer.Option(30, help="Throws, each of one item picked off the stopped belt."),
+    seed: int = typer.Option(5000),
+    residual: bool = typer.Option(
+        True, help="Correct each kind's speed by models/toss_residual.json."
+    ),
+    grip: float = typer.Option(15.0, help="Grip force, N."),
+    workers: int = typer.Option(1, help="Processes running trials in parallel."),
+    out: Path | None = typer.Option(
+        None, help="JSONL of every throw (input of fit-toss-residual)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """Pick and throw at the conveyor's bins: accuracy, landing error, measured release noise."""
+    from wastesort.bench.toss import TossBench, run
+
+    cfg = TossBench(trials, seed, residual, grip)
+    cfg.validate()
+    result = with_bar("tosses", trials, lambda a: run(cfg, a, workers, out))
+    report(result, as_json, f"tosses ({trials} trials)")
+
+
+@app.command("toss-sweep")
+@user_errors
+def toss_sweep(
+    out: Path = typer.Option(Path("out/toss_theta_sweep.png"), help="Figure to write."),
+    bin_index: int = typer.Option(1, "--bin", help="Which of the conveyor's bins: 0, 1 or 2."),
+    scale: list[float] = typer.Option([1.0, 5.0, 10.0], help="Multiples of the release noise."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """Chance of landing in the bin against the release elevation θ (the paper's Fig. 8)."""
+    from wastesort.bench.toss import theta_sweep
+    from wastesort.toss.ballistics import ReleaseNoise
+    from wastesort.toss.plot import plot_theta_sweep
+
+    if bin_index not in (0, 1, 2):
+        raise ConfigError("bin", f"must be 0, 1 or 2, got {bin_index}")
+    if not scale or min(scale) <= 0:
+        raise ConfigError("scale", "must be > 0")
+    base = ReleaseNoise()
+    noises = {
+        f"noise x{k:g}": ReleaseNoise(*(k * getattr(base, f) for f in base.__dataclass_fields__))
+        for k in scale
+    }
+    sweep = theta_sweep(noises, bin_index)
+    plot_theta_sweep(sweep, out)
+    report(sweep["best_theta_deg"] | {"out": str(out)}, as_json, "θ sweep: best θ (deg)")
+
+
+@app.command("fit-toss-residual")
+@user_errors
+def fit_toss_residual(
+    data: Path = typer.Option(..., help="JSONL from `wastesort bench toss --out`."),
+    out: Path = typer.Option(Path("models/toss_residual.json"), help="Table to write."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """Fit each kind's flight ratio (real over drag-free speed) from simulated throws."""
+    from wastesort.toss.residual import fit_residual, save_residual
+
+    if not data.is_file():
+        raise WastesortError(f"{data}: no such file; make it with `wastesort bench toss --out`")
+    rows = []
+    for i, line in enumerate(data.read_text().splitlines(), 1):
+        try:
+            rows.append(json.loads(line))
+        except ValueError as e:
+            raise WastesortError(f"{data}:{i}: not JSON ({e})") from None
+    residual, per_kind = fit_residual(rows)
+    if not residual.ratios:
+        raise WastesortError(f"{data}: no kind has enough landed throws to fit")
+    save_residual(out, residual, per_kind, f"wastesort fit-toss-residual --data {data.name}")
+    report({"kinds": len(residual.ratios), "ratios": residual.ratios, "out": str(out)}, as_json,
+           "toss residual")  # fmt: skip
 
 
 @bench_app.command("sim")

@@ -22,6 +22,7 @@ from wastesort.errors import ConfigError
 from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import PLANNERS, plan
+from wastesort.grasp.scorer import FEATURES
 from wastesort.perceive.classify import DetectorClassifier, observed_item
 from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
@@ -84,15 +85,15 @@ class Scene:
     objects: list  # every FusedObject seen: the target's neighbours are obstacles
 
 
-def build_heap(seed: int):
-    """The conveyor, belt stopped, with a heap of 1 to HEAP_MAX_ITEMS items under the arm:
-    from single items to dense clutter, with occlusion and items leaning on each other."""
+def build_heap(seed: int, items: int | None = None):
+    """The conveyor, belt stopped, with a heap of `items` (by default 1 to HEAP_MAX_ITEMS) under
+    the arm: from single items to dense clutter, with occlusion and items leaning on each other."""
     layout = station_layout(
         "conveyor", belt_speed=0.0, feed_rate=0.0, items_on_belt=0, items=HEAP_MAX_ITEMS
     )
     st = stations.build("conveyor", layout, seed)
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, HEAP_MAX_ITEMS + 1))
+    n = int(rng.integers(1, HEAP_MAX_ITEMS + 1)) if items is None else items
     # Downstream of the waiting gripper: under it the arm would hide the heap from the camera.
     centre = st.drive.state.X_WG(st.scene.data)[:2, 3] + [0.3, 0.05]
     spread = rng.uniform(0.03, 0.15)
@@ -102,10 +103,13 @@ def build_heap(seed: int):
     return st
 
 
-def scene(cfg: GraspBench, index: int, detector: Detector | None) -> Scene:
+def scene(
+    cfg: GraspBench, index: int, detector: Detector | None, items: int | None = None
+) -> Scene:
+    """Trial `index`'s settled scene and what it saw; `items` fixes the conveyor heap's size."""
     seed = int(np.random.default_rng([cfg.seed, index]).integers(2**31))
     if cfg.station == "conveyor":
-        st = build_heap(seed)
+        st = build_heap(seed, items)
     else:
         st = stations.build(cfg.station, station_layout(cfg.station), seed)
     settle(st)  # grasp what is there, not where a still-rolling can was a moment ago
@@ -165,32 +169,43 @@ def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
             "plan_ms": plan_ms}  # fmt: skip
 
 
-def collect_outcomes(cfg: GraspBench, out: Path, explore: int = 20, progress=None) -> int:
+def collect_outcomes(
+    cfg: GraspBench, out: Path, explore: int = 20, progress=None, workers: int = 1
+) -> int:
     """GPD hands picked at random among each scene's best `explore`, executed, and written one
     JSON row each (features, success) to `out`; trials already in the file are skipped, so an
     interrupted run completes when rerun. Returns the rows written now."""
-    from wastesort.grasp.gpd import GpdSettings
-    from wastesort.grasp.scorer import FEATURES
-
     done = set()
     if out.is_file():
         done = {json.loads(line)["trial"] for line in out.read_text().splitlines() if line}
     out.parent.mkdir(parents=True, exist_ok=True)
     gpd = replace(cfg, method="gpd")
+    todo = [i for i in range(cfg.trials) if i not in done]
+    if progress:
+        progress(cfg.trials - len(todo))
     written = 0
     with out.open("a") as f:
-        for i in range(cfg.trials):
-            if i not in done:
-                row = _explore_one(gpd, i, explore, GpdSettings(), FEATURES)
-                f.write(json.dumps(row) + "\n")
-                f.flush()
-                written += 1
+        for row in _in_pool(_explore_one, [(gpd, i, explore) for i in todo], workers):
+            f.write(json.dumps(row) + "\n")
+            f.flush()  # what is written survives an interruption
+            written += 1
             if progress:
                 progress(1)
     return written
 
 
-def _explore_one(cfg: GraspBench, i: int, explore: int, settings, names) -> dict:
+def _in_pool(fn, jobs: list[tuple], workers: int):
+    """fn(*job) for each job, yielded as each finishes: here, or in a pool of processes."""
+    if workers <= 1:
+        for job in jobs:
+            yield fn(*job)
+        return
+    with ProcessPoolExecutor(workers) as pool:
+        for f in as_completed([pool.submit(fn, *job) for job in jobs]):
+            yield f.result()
+
+
+def _explore_one(cfg: GraspBench, i: int, explore: int) -> dict:
     s = scene(cfg, i, None)
     row = {"trial": i, "seed": cfg.seed, "success": None}
     if s.target is None:
@@ -201,7 +216,6 @@ def _explore_one(cfg: GraspBench, i: int, explore: int, settings, names) -> dict
         robotiq_2f85(),
         constraints_for(s, max_grasps=explore),
         s.target.sample_points_W,
-        settings=settings,
     )
     if hands.best is None:
         return row
@@ -211,7 +225,7 @@ def _explore_one(cfg: GraspBench, i: int, explore: int, settings, names) -> dict
     if not out.reached:
         return row | {"reason": out.reason}
     row["kind"] = s.station.scene.items[s.item].kind if s.item >= 0 else None
-    row["features"] = {k: round(float(v), 5) for k, v in zip(names, g.features)}
+    row["features"] = {k: round(float(v), 5) for k, v in zip(FEATURES, g.features)}
     row["success"] = bool(held(s, out))
     return row
 
@@ -224,26 +238,19 @@ def _trial_job(cfg: GraspBench, index: int, model: Path | None) -> dict:
     detector = None
     if cfg.masks == "model":
         detector = _DETECTORS.get(model) or _DETECTORS.setdefault(model, Detector(model, threads=1))
-    return trial(cfg, index, detector)
+    return trial(cfg, index, detector) | {"trial": index}
 
 
 def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int = 1) -> dict:
     cfg.validate()
     if cfg.masks == "model":
         Detector(model)  # a missing or broken model fails here, before any trial runs
-    rows: list[dict] = [{}] * cfg.trials
-    if workers <= 1:
-        for i in range(cfg.trials):
-            rows[i] = _trial_job(cfg, i, model)
-            if progress:
-                progress(1)
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            futures = {pool.submit(_trial_job, cfg, i, model): i for i in range(cfg.trials)}
-            for f in as_completed(futures):
-                rows[futures[f]] = f.result()
-                if progress:
-                    progress(1)
+    rows: list[dict] = []
+    for row in _in_pool(_trial_job, [(cfg, i, model) for i in range(cfg.trials)], workers):
+        rows.append(row)
+        if progress:
+            progress(1)
+    rows.sort(key=lambda r: r["trial"])
     n = len(rows)
     ok = sum(r["success"] for r in rows)
     plan_ms = [r["plan_ms"] for r in rows if "plan_ms" in r]

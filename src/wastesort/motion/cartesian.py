@@ -61,16 +61,17 @@ class LinePath:
 
 
 class LineTrajectory:
-    """The tool along `path` with arc length s(t) from a 1-DoF jerk-limited ruckig profile."""
+    """The tool along `path` with arc length s(t) from 1-DoF jerk-limited ruckig profiles played
+    back to back (one for a plain move_L; accelerate, cruise, brake for a toss)."""
 
-    def __init__(self, path: LinePath, s_of_t: ruckig.Trajectory):
+    def __init__(self, path: LinePath, s_of_t: JointTrajectory):
         self.path = path
-        self._s = s_of_t
-        self.duration = float(s_of_t.duration)
+        self.s_of_t = s_of_t
+        self.duration = s_of_t.duration
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """p_W, R_W and linear velocity v_W = ṡ·u_W at t, clamped to [0, duration]."""
-        (s,), (sd,), _ = self._s.at_time(min(max(float(t), 0.0), self.duration))
+        (s,), (sd,), _ = self.s_of_t.at(t)
         p_W, R_W = self.path.at(s)
         return p_W, R_W, sd * self.path.u_W
 
@@ -105,19 +106,48 @@ def plan_line(
         raise ConfigError(
             "v_end", f"{v_end} not in [0, v_max={v_max}] on a line of {path.length:.3g} m"
         )
+    s_of_t = _arc_leg((0.0, 0.0), (path.length, float(v_end)), v_max, a_max, j_max)
+    return LineTrajectory(path, JointTrajectory([s_of_t]))
+
+
+def _arc_leg(start, goal, v_max: float, a_max: float, j_max: float) -> ruckig.Trajectory:
+    """Arc length from (s, ṡ) = start to goal, jerk-limited, never leaving [start s, goal s]."""
     inp = ruckig.InputParameter(1)
-    inp.current_position, inp.target_position = [0.0], [path.length]
-    inp.target_velocity = [float(v_end)]
+    inp.current_position, inp.current_velocity = [float(start[0])], [float(start[1])]
+    inp.target_position, inp.target_velocity = [float(goal[0])], [float(goal[1])]
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_max], [a_max], [j_max]
     s_of_t = ruckig.Trajectory(1)
     if ruckig.Ruckig(1).calculate(inp, s_of_t) not in RUCKIG_OK:
         raise ConfigError("v_end", "ruckig found no profile along the line")
     ext = s_of_t.position_extrema[0]
-    # A short line cannot reach a high v_end going forward only; ruckig would back up first,
-    # which leaves the segment, so we refuse it.
-    if ext.min < -POS_TOL or ext.max > path.length + POS_TOL:
-        raise ConfigError("v_end", f"{v_end} m/s unreachable on a {path.length:.3g} m line")
-    return LineTrajectory(path, s_of_t)
+    # A short line cannot reach a high speed going forward only; ruckig would back up or
+    # overshoot first, which leaves the segment, so we refuse it.
+    if ext.min < start[0] - POS_TOL or ext.max > goal[0] + POS_TOL:
+        raise ConfigError(
+            "v_end", f"{goal[1]} m/s unreachable on a {goal[0] - start[0]:.3g} m line"
+        )
+    return s_of_t
+
+
+def plan_toss_line(
+    p_start_W, u_W, R_start_W, R_stop_W, v: float, s_open: float, s_cruise_end: float,
+    s_stop: float, a_max: float, j_max: float,
+) -> tuple[LineTrajectory, float]:  # fmt: skip
+    """A toss along p_start_W + s·u_W, the tool turning from R_start_W to R_stop_W: accelerate
+    to v by s_open, cruise at v to s_cruise_end (the gripper opens meanwhile), brake to rest by
+    s_stop. Returns the line and the time it reaches s_open, when the open command goes out."""
+    p0 = _finite(p_start_W, (3,), "p_start_W")
+    u = _finite(u_W, (3,), "u_W") / np.linalg.norm(u_W)
+    R0, R1 = _rotation(R_start_W, "R_start_W"), _rotation(R_stop_W, "R_stop_W")
+    if not 0 < s_open < s_cruise_end < s_stop:
+        raise ConfigError("s_open", f"need 0 < {s_open} < {s_cruise_end} < {s_stop}")
+    legs = [
+        _arc_leg((0.0, 0.0), (s_open, v), v, a_max, j_max),
+        _arc_leg((s_open, v), (s_cruise_end, v), v, a_max, j_max),
+        _arc_leg((s_cruise_end, v), (s_stop, 0.0), v, a_max, j_max),
+    ]
+    path = LinePath(p0, p0 + s_stop * u, R0, R1)
+    return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
 
 
 def _tcp_jacobian(ik: ArmIK, q: np.ndarray) -> np.ndarray:

@@ -85,6 +85,10 @@ def compile_scene(
     return Scene(model, data, items, bins, cameras, geom_item, item_body, item_qadr)
 
 
+AIR_DENSITY_KG_M3 = 1.204  # at 20 °C, sea level
+AIR_VISCOSITY_PA_S = 1.81e-5
+
+
 def new_world_spec(name: str, timestep: float = 0.002) -> mujoco.MjSpec:
     """An empty world with the solver options every station shares.
 
@@ -98,6 +102,10 @@ def new_world_spec(name: str, timestep: float = 0.002) -> mujoco.MjSpec:
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Air (MuJoCo's inertia-box fluid model): a tossed bag or cup flies short of the ballistic
+    # landing point, which is what the toss's learned residual corrects.
+    spec.option.density = AIR_DENSITY_KG_M3
+    spec.option.viscosity = AIR_VISCOSITY_PA_S
     # Stiff contacts for everything the world itself adds (floors, bins, belts), matching the
     # items' own; attached robots keep their Menagerie defaults.
     spec.default.geom.solref = [0.005, 1.0]

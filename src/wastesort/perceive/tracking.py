@@ -1,0 +1,130 @@
+"""Items on a moving belt: the belt's speed from two looks, where each item will be, and when
+the arm can meet it.
+
+Speed (seed 001): detect the items in two frames Δt ≥ 1 s apart; an item seen at p₀ and again
+at p₁ moved p₁ − p₀ = v Δt along the belt. Pairs are matched greedily by the smallest cross-belt
+offset among the forward moves the belt could have made, and v is the median of their along-belt
+moves over Δt, so one wrong pair does not bend it.
+
+Intercept: the arm needs T(p) seconds to reach a grasp at p; the item at p₀ (seen at t₀) is at
+p(t) = p₀ + v (t − t₀) e_belt. The meeting time solves t = t_now + T(p(t)), found by fixed-point
+iteration (T changes slowly with p, so it converges in a few steps).
+
+The paper instead measured a fudge offset between where the item was seen and where the arm
+should grasp, and fitted it against belt speed; `fit_offset` fits that curve (quadratic or cubic,
+chosen by adjusted R²) so that both can be compared.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BeltEstimate:
+    speed: float  # m/s along the belt
+    pairs: int  # items matched between the two looks
+    dt: float
+
+
+def estimate_belt_speed(
+    p0_W: np.ndarray,
+    p1_W: np.ndarray,
+    dt: float,
+    along_W=(1.0, 0.0, 0.0),
+    max_speed: float = 2.0,
+    max_cross_m: float = 0.03,
+) -> BeltEstimate | None:
+    """Belt speed from item centres seen at two times dt apart; None if no item matches."""
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0, got {dt}")
+    e = np.asarray(along_W, float)
+    e /= np.linalg.norm(e)
+    p0, p1 = np.atleast_2d(p0_W), np.atleast_2d(p1_W)
+    if len(p0) == 0 or len(p1) == 0:
+        return None
+    d = p1[None, :, :] - p0[:, None, :]  # (i, j): from item i at t0 to item j at t1
+    along = d @ e
+    cross = np.linalg.norm(d - along[..., None] * e, axis=-1)
+    ok = (along >= -0.01) & (along <= max_speed * dt) & (cross <= max_cross_m)
+    cost = np.where(ok, cross, np.inf)
+    moves, used0, used1 = [], set(), set()
+    for flat in np.argsort(cost, axis=None):
+        i, j = np.unravel_index(flat, cost.shape)
+        if not np.isfinite(cost[i, j]):
+            break
+        if i in used0 or j in used1:
+            continue
+        used0.add(i)
+        used1.add(j)
+        moves.append(along[i, j])
+    if not moves:
+        return None
+    return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt)
+
+
+@dataclass(frozen=True)
+class Track:
+    """An item as last seen: where, when, and what it is."""
+
+    p_W: np.ndarray
+    t_seen: float
+    label: str | None = None
+
+    def at(self, t: float, speed: float, along_W=(1.0, 0.0, 0.0)) -> np.ndarray:
+        return self.p_W + speed * (t - self.t_seen) * np.asarray(along_W, float)
+
+
+def intercept(
+    track: Track,
+    speed: float,
+    t_now: float,
+    time_to_reach: Callable[[np.ndarray], float | None],
+    iterations: int = 8,
+    tol_s: float = 1e-3,
+) -> tuple[float, np.ndarray] | None:
+    """When and where the arm meets the item: t = t_now + T(p(t)); None where T has no answer
+    (the item is, or will by then be, out of reach)."""
+    t = t_now
+    for _ in range(iterations):
+        T = time_to_reach(track.at(t, speed))
+        if T is None:
+            return None
+        t_next = t_now + T
+        if abs(t_next - t) < tol_s:
+            t = t_next
+            break
+        t = t_next
+    return t, track.at(t, speed)
+
+
+@dataclass(frozen=True)
+class OffsetFit:
+    degree: int
+    coefficients: tuple[float, ...]  # highest power first, as numpy.polyval takes them
+    adjusted_r2: float
+
+    def __call__(self, speed: float) -> float:
+        return float(np.polyval(self.coefficients, speed))
+
+
+def fit_offset(speeds: np.ndarray, offsets: np.ndarray, degrees=(2, 3)) -> OffsetFit:
+    """The paper's grasp offset against belt speed: of the polynomial degrees tried, the one
+    with the best adjusted R² (plain R² always favours the higher degree)."""
+    x, y = np.asarray(speeds, float), np.asarray(offsets, float)
+    best = None
+    for k in degrees:
+        if len(x) <= k + 1:
+            continue
+        c = np.polyfit(x, y, k)
+        ss_res = float(((np.polyval(c, x) - y) ** 2).sum())
+        ss_tot = float(((y - y.mean()) ** 2).sum()) or 1e-12
+        adj = 1 - (ss_res / (len(x) - k - 1)) / (ss_tot / (len(x) - 1))
+        if best is None or adj > best.adjusted_r2:
+            best = OffsetFit(k, tuple(float(v) for v in c), adj)
+    if best is None:
+        raise ValueError(f"need more than {min(degrees) + 1} points to fit, got {len(x)}")
+    return best

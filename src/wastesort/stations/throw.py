@@ -1,0 +1,216 @@
+"""Tossing a held item with a station's arm: to the toss start, along the planned line, open
+the gripper on the way, and watch where the item comes down.
+
+Everything physical is MuJoCo's: the pads let go as they open, air drag acts in flight (the
+fluid model is on in every world), and the item lands in a bin, on its rim, or on the floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from wastesort.motion.cartesian import line_in_joint_space, plan_toss_line
+from wastesort.motion.trajectory import plan_joint_move
+from wastesort.toss.ballistics import ReleaseNoise
+from wastesort.toss.release import BinTarget, TossLimits, TossPlan, plan_release
+from wastesort.world.parts import WALL_M, BinSite
+
+from .pick import SPEED_FRACTION, follow
+
+
+@dataclass(frozen=True)
+class TossOutcome:
+    thrown: bool  # the arm ran the toss (start reachable, line within the joint limits)
+    reason: str = ""
+    held_at_open: bool = False  # the pads still held the item when the open command went out
+    t_release: float = np.nan  # seconds from the open command until both pads let go
+    p_release_W: np.ndarray | None = None  # the item's centre when it left the pads
+    v_release_W: np.ndarray | None = None  # and its velocity
+    p_land_W: np.ndarray | None = None  # where it came down through the target's height
+    bin: str | None = None  # the bin it rests in, None if none
+
+
+@dataclass(frozen=True)
+class TossGrid:
+    """Where toss lines may start, relative to the bin's bearing from the base, and at what
+    elevations: the search space of `plan_bin_tosses`. Starts sit 0.17 m or more above the belt
+    (the paper asks ≥ 0.15 m) and well beyond its 0.2 m from the base; lines that leave the
+    bearing sideways let the base joint carry the tool, which the UR5e does fastest."""
+
+    radius_m: tuple[float, ...] = (0.5, 0.58)
+    above_belt_m: tuple[float, ...] = (0.17, 0.25)
+    bearing_deg: tuple[float, ...] = (-70.0, -50.0, 50.0, 70.0)
+    theta_deg: tuple[float, ...] = tuple(float(t) for t in range(6, 61, 2))
+
+
+def toss_limits(station) -> TossLimits:
+    """The UR5e's toss limits on the conveyor's stand: its TCP, pointing down, reaches within
+    0.75 m of a point 0.09 m below the mount (found by IK over a grid of heights and radii;
+    lines beyond it end in IK failures or the elbow's speed limit)."""
+    return TossLimits(reach_center_W=(0.0, 0.0, station.layout.belt_top_z - 0.09), reach_m=0.75)
+
+
+def bin_target(station, site: BinSite, item_radius_m: float = 0.04) -> BinTarget:
+    """The centre of a bin's opening at its rim height, the opening shrunk by an item's radius."""
+    m, d = station.scene.model, station.scene.data
+    b = m.body(site.body).id
+    R = d.xmat[b].reshape(3, 3)
+    p_W = d.xpos[b] + R[:, 2] * site.size[2]
+    half = tuple(site.size[k] / 2 - WALL_M - item_radius_m for k in (0, 1))
+    return BinTarget(p_W, float(np.arctan2(R[1, 0], R[0, 0])), half)
+
+
+def plan_bin_tosses(
+    station,
+    target: BinTarget,
+    limits: TossLimits,
+    noise: ReleaseNoise,
+    grid: TossGrid = TossGrid(),
+    closing_in_tcp=(0.0, 1.0, 0.0),
+    keep: int = 3,
+    flight_ratio: float = 1.0,
+) -> list[TossPlan]:
+    """The `keep` most likely hits over the grid (of equal ones, the slower throws) that the arm
+    can follow within its joint limits, for items that fly at `flight_ratio` of the commanded
+    speed. Checking a line costs an IK per knot, so this is done once per bin (and ratio) and the
+    result reused for every item thrown there."""
+    bearing = np.arctan2(target.p_W[1], target.p_W[0])
+    z_belt = station.belt.top_z
+    plans = []
+    for r in grid.radius_m:
+        for dz in grid.above_belt_m:
+            for off in np.radians(grid.bearing_deg):
+                p_S = np.array([r * np.cos(bearing + off), r * np.sin(bearing + off), z_belt + dz])
+                for theta in np.radians(grid.theta_deg):
+                    plan = plan_release(p_S, target, float(theta), limits, noise, flight_ratio)
+                    if plan is not None:
+                        plans.append(plan)
+    plans.sort(key=lambda p: (-round(p.hit_probability, 3), p.speed))
+    feasible = []
+    for p in plans:
+        if can_follow(station, p, limits, closing_in_tcp):
+            feasible.append(p)
+            if len(feasible) == keep:
+                break
+    return feasible
+
+
+def can_follow(station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0)) -> bool:
+    """Can the arm, from where it stands now, run this toss within its joint limits?"""
+    q0 = station.drive.state.q(station.scene.data)
+    swing = _swing(station.drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
+    return not isinstance(swing, str)
+
+
+def toss_rotation(u_W: np.ndarray, R_now: np.ndarray, closing_in_tcp) -> np.ndarray:
+    """The tool pointing straight down with its closing axis level and across the throw, so the
+    opening pads push the item to neither side; of the two such, the one nearer R_now."""
+    z = np.array([0.0, 0.0, -1.0])
+    across = np.cross([0.0, 0.0, 1.0], u_W)
+    across /= np.linalg.norm(across)
+    c = np.asarray(closing_in_tcp, float)
+    best = None
+    for y in (across, -across):
+        # Columns of R_WT so that R_WT @ closing_in_tcp = y and R_WT @ e_z = z.
+        x = np.cross(y, z) if abs(c[1]) > 0.5 else y
+        yy = np.cross(z, x)
+        R = np.stack([x, yy, z], 1)
+        if best is None or np.trace(R_now.T @ R) > np.trace(R_now.T @ best):
+            best = R
+    return best
+
+
+def _pose(p_W: np.ndarray, R_W: np.ndarray) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R_W, p_W
+    return X
+
+
+def toss(
+    station,
+    item: int,
+    plans: list[TossPlan],
+    rim_z: float,
+    closing_in_tcp=(0.0, 1.0, 0.0),
+    limits: TossLimits = TossLimits(),
+    watch_s: float = 2.0,
+) -> tuple[TossOutcome, TossPlan | None]:
+    """Run the first of `plans` the arm can follow within its joint limits, with `item` in the
+    hand; `rim_z` is the height at which the landing point is taken (the target bin's rim)."""
+    drive, sc = station.drive, station.scene
+    d = sc.data
+    q0 = drive.state.q(d)
+    reason = "no toss planned"
+    for plan in plans:
+        swing = _swing(drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
+        if isinstance(swing, str):
+            reason = swing
+            continue
+        start, line, t_open = swing
+        move = plan_joint_move(q0, start, drive.servo.limits, SPEED_FRACTION)
+        if move.ok:
+            break
+        reason = move.reason
+    else:
+        return TossOutcome(False, reason), None
+    follow(station, move, settle_s=0.05)
+    drive.servo.follow(line, d.time)
+    steps = lambda s: range(round(s / sc.model.opt.timestep))  # noqa: E731
+    body = sc.item_body[item]
+    for _ in steps(t_open):
+        station.step()
+    held_at_open = _touches_pads(drive.gripper, d, body)  # else it slipped out on the way
+    drive.gripper.open(d)
+    t0, released = d.time, None
+    p_prev, p_land = sc.p_W(item), None
+    for _ in steps(line.duration - t_open + watch_s):
+        station.step()
+        p = sc.p_W(item)
+        if released is None and not _touches_pads(drive.gripper, d, body):
+            released = (d.time - t0, p.copy(), _linear_velocity(sc.model, d, body))
+        if p_land is None and released and p_prev[2] >= rim_z > p[2]:
+            f = (p_prev[2] - rim_z) / (p_prev[2] - p[2])
+            p_land = p_prev + f * (p - p_prev)
+        p_prev = p
+    rest = sc.p_W(item)
+    in_bin = next((b.name for b in sc.bins if b.contains(sc.model, d, rest)), None)
+    t_rel, p_rel, v_rel = released or (np.nan, None, None)
+    return TossOutcome(True, "", held_at_open, t_rel, p_rel, v_rel, p_land, in_bin), plan
+
+
+def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_ready=None):
+    """(start joints, the line in joint space, time of the open command), or why not."""
+    R = toss_rotation(plan.u_W, drive.ik.fk(q0)[:3, :3], closing_in_tcp)
+    ik = drive.ik.solve(_pose(plan.p_start_W, R), q0)
+    if not ik.ok and q_ready is not None:  # IK may miss it from where a grasp ended
+        ik = drive.ik.solve(_pose(plan.p_start_W, R), np.asarray(q_ready, float))
+    if not ik.ok:
+        return f"toss start unreachable: {ik.reason}"
+    # The tool turns with the base about the vertical: holding its heading in W instead would
+    # ask the last wrist joint to spin against the base at the base's rate.
+    p_stop = plan.p_start_W + plan.s_stop * plan.u_W
+    turn = np.arctan2(p_stop[1], p_stop[0]) - np.arctan2(plan.p_start_W[1], plan.p_start_W[0])
+    c, s = np.cos(turn), np.sin(turn)
+    R_stop = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    line, t_open = plan_toss_line(
+        plan.p_start_W, plan.u_W, R, R_stop, plan.speed, plan.s_open, plan.s_cruise_end,
+        plan.s_stop, limits.a_max, limits.j_max,
+    )  # fmt: skip
+    swing = line_in_joint_space(drive.ik, line, ik.q)
+    if not swing.ok:
+        return swing.reason
+    return ik.q, swing.trajectory, t_open
+
+
+def _touches_pads(gripper, d: mujoco.MjData, body: int) -> bool:
+    _, _, left, right = gripper.pad_forces(d)
+    return body in left or body in right
+
+
+def _linear_velocity(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> np.ndarray:
+    v = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, v, 0)
+    return v[3:].copy()

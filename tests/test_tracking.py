@@ -1,0 +1,37 @@
+import numpy as np
+import pytest
+
+from wastesort.perceive.tracking import Track, estimate_belt_speed, fit_offset, intercept
+
+
+def test_belt_speed_from_two_looks_shrugs_off_a_stranger():
+    rng = np.random.default_rng(0)
+    p0 = np.c_[rng.uniform(-1.0, 0.0, 6), rng.uniform(0.2, 0.7, 6), np.full(6, 0.8)]
+    p1 = p0 + [0.2 * 1.5, 0.0, 0.0] + rng.normal(0, 0.003, (6, 3))  # 1.5 s at 0.2 m/s
+    p1 = np.vstack([p1, [[0.5, 0.45, 0.8]]])  # fed onto the belt in between: no partner
+    est = estimate_belt_speed(p0, p1[::-1], 1.5)
+    assert est.pairs == 6 and est.speed == pytest.approx(0.2, abs=0.005)
+    assert estimate_belt_speed(p0, np.zeros((0, 3)), 1.5) is None
+    assert estimate_belt_speed(p0, p0 + [0, 0.5, 0], 1.0) is None  # moved across: not the belt
+    with pytest.raises(ValueError, match="dt"):
+        estimate_belt_speed(p0, p1, 0.0)
+
+
+def test_intercept_meets_the_item_where_it_will_be():
+    track = Track(np.array([-0.6, 0.45, 0.8]), t_seen=10.0)
+    reach = lambda p: 0.5 + 0.8 * np.linalg.norm(p[:2] - [0.0, 0.45])  # noqa: E731
+    t, p = intercept(track, 0.2, 10.5, reach)
+    assert t == pytest.approx(10.5 + reach(p), abs=2e-3)  # the arm arrives as the item does
+    assert np.allclose(p, track.at(t, 0.2))
+    assert intercept(track, 0.2, 10.5, lambda p: None) is None
+
+
+def test_offset_fit_chooses_the_degree_by_adjusted_r2():
+    v = np.linspace(0.05, 0.4, 12)
+    quad = 0.02 + 0.3 * v + 0.5 * v**2 + np.random.default_rng(1).normal(0, 0.002, len(v))
+    assert fit_offset(v, quad).degree == 2
+    cubic = 0.02 + 0.1 * v - 2.0 * v**2 + 8.0 * v**3
+    fit = fit_offset(v, cubic)
+    assert fit.degree == 3 and fit(0.3) == pytest.approx(0.02 + 0.03 - 0.18 + 0.216)
+    with pytest.raises(ValueError):
+        fit_offset(v[:3], quad[:3])
