@@ -7,6 +7,7 @@ import pytest
 
 from wastesort.errors import WastesortError
 from wastesort.motion.cartesian import plan_toss_line
+from wastesort.motion.trajectory import ramp_distance
 from wastesort.toss.ballistics import (
     ReleaseNoise,
     hit_probability,
@@ -20,7 +21,6 @@ from wastesort.toss.release import (
     best_toss,
     line_length,
     plan_release,
-    ramp_distance,
 )
 from wastesort.toss.residual import TossResidual, fit_residual, flight_ratio, load_residual
 

@@ -69,6 +69,7 @@ class GraspPlan:
 
 def grasp_frame(p_W: np.ndarray, approach: np.ndarray, closing: np.ndarray) -> np.ndarray:
     """X_WG from the TCP position, approach (G's z) and closing direction (G's x, made ⊥ z)."""
+    approach, closing = np.asarray(approach, float), np.asarray(closing, float)
     z = approach / np.linalg.norm(approach)
     x = closing - (closing @ z) * z
     x /= np.linalg.norm(x)

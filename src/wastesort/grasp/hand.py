@@ -42,7 +42,9 @@ class HandGeometry:
 
     def X_WT(self, X_WG: np.ndarray) -> np.ndarray:
         """The TCP site's pose that realises grasp pose X_WG."""
-        x = np.asarray(self.closing_in_tcp)
+        x = np.asarray(self.closing_in_tcp, float)
+        x = x - x[2] * np.array([0.0, 0.0, 1.0])  # measured from the model: make it exactly ⊥ z
+        x /= np.linalg.norm(x)
         R_TG = np.stack([x, np.cross([0.0, 0.0, 1.0], x), [0.0, 0.0, 1.0]], 1)
         X = X_WG.copy()
         X[:3, :3] = X_WG[:3, :3] @ R_TG.T

@@ -26,6 +26,7 @@ from wastesort.motion.trajectory import (
     JointTrajectory,
     PlanResult,
     QuinticSegment,
+    ramp_distance,
 )
 
 
@@ -192,3 +193,33 @@ def line_in_joint_space(
         if reason:
             return PlanResult(False, f"move_L: {reason}; slow the line down", None)
     return PlanResult(True, "", trajectory)
+
+
+class CarriedLine:
+    """A line followed in a frame that the belt carries: the tool's pose is `line`'s plus the
+    carrier's travel c(t) along e_W, so the tool keeps station over an item riding the belt.
+    c(t) is a 1-DoF ruckig profile: steady at the belt's speed while the hand goes down and
+    closes, braking to rest while it lifts (so the arm ends at rest, ready for a joint move)."""
+
+    def __init__(self, line: LineTrajectory, e_W: np.ndarray, carrier: JointTrajectory):
+        self.line, self.e_W, self.carrier = line, np.asarray(e_W, float), carrier
+        self.duration = max(line.duration, carrier.duration)
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p_W, R_W, v_W = self.line.at(t)
+        (c,), (cd,), _ = self.carrier.at(t)
+        return p_W + c * self.e_W, R_W, v_W + cd * self.e_W
+
+
+def carried(
+    line: LineTrajectory, e_W, v_belt: float, seconds: float | None = None, brake_a: float = 2.0
+) -> CarriedLine:
+    """`line` carried along e_W at v_belt for `seconds` (default: the line's duration), or, with
+    seconds=0, braking from v_belt to rest at `brake_a` while the line runs."""
+    if seconds == 0 and v_belt > 0:
+        stop = float(ramp_distance(v_belt, brake_a, 10 * brake_a)) * (1 + 1e-6)
+        leg = _arc_leg((0.0, v_belt), (stop, 0.0), v_belt, brake_a, 10 * brake_a)
+    else:  # steady: a quintic with equal end speeds and no acceleration is the straight line
+        T = seconds or line.duration
+        leg = QuinticSegment([0.0], [v_belt * T], T, v_belt, v_belt)
+    return CarriedLine(line, e_W, JointTrajectory([leg]))

@@ -134,6 +134,13 @@ def _ruckig_leg(otg, lim: JointLimits, q0, qd0, q1, qd1) -> tuple[ruckig.Traject
     return traj, ""
 
 
+def ramp_distance(v, a_max: float, j_max: float) -> np.ndarray:
+    """Distance to go from rest to speed v (or from v to rest), jerk-limited, symmetric ramps."""
+    v = np.asarray(v, float)
+    full = v >= a_max**2 / j_max  # the ramp reaches a_max
+    return np.where(full, 0.5 * v * (v / a_max + a_max / j_max), v * np.sqrt(v / j_max))
+
+
 def plan_joint_move(
     q_start, q_goal, limits: JointLimits, speed_fraction: float = 1.0, qd_start=None, qd_goal=None
 ) -> PlanResult:

@@ -11,7 +11,7 @@ import numpy as np
 
 from wastesort.grasp.candidate import Grasp
 from wastesort.grasp.hand import HandGeometry
-from wastesort.motion.cartesian import line_in_joint_space, plan_line
+from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
 
 from .stage import run_for
@@ -54,6 +54,19 @@ def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06)) -> PlanResul
     return plan
 
 
+def _pre_grasp(drive, hand: HandGeometry, X_WG: np.ndarray, q0: np.ndarray):
+    """(X_WT at the grasp, IK at the pre-grasp) for the finger order whose wrist turns less of
+    the two equivalent ones; None if neither pre-grasp is reachable."""
+    best = None
+    for X in (hand.X_WT(X_WG), hand.X_WT(flipped(X_WG))):
+        X_pre = X.copy()
+        X_pre[:3, 3] -= X[:3, 2] * PRE_GRASP_M
+        ik = drive.ik.solve(X_pre, q0)
+        if ik.ok and (best is None or np.abs(ik.q - q0).sum() < np.abs(best[1].q - q0).sum()):
+            best = (X, ik)
+    return best
+
+
 def pick(
     station,
     grasp: Grasp,
@@ -64,14 +77,7 @@ def pick(
 ) -> PickOutcome:
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
-    # Of the two equivalent finger orders, take the one whose wrist turns less.
-    best = None
-    for X in (hand.X_WT(grasp.X_WG), hand.X_WT(flipped(grasp.X_WG))):
-        X_pre = X.copy()
-        X_pre[:3, 3] -= X[:3, 2] * PRE_GRASP_M
-        ik = drive.ik.solve(X_pre, q0)
-        if ik.ok and (best is None or np.abs(ik.q - q0).sum() < np.abs(best[1].q - q0).sum()):
-            best = (X, ik)
+    best = _pre_grasp(drive, hand, grasp.X_WG, q0)
     if best is None:
         return PickOutcome(False, None, UNREACHABLE)
     X, ik = best
@@ -90,4 +96,80 @@ def pick(
         return PickOutcome(True, None, lift.reason)
     follow(station, lift)
     run_for(station, hold_s)
+    return PickOutcome(True, drive.gripper.held_body(d))
+
+
+def pick_moving(
+    station,
+    grasp: Grasp,
+    hand: HandGeometry,
+    t_seen: float,
+    v_belt: float,
+    along_W=(1.0, 0.0, 0.0),
+    force_n: float = 15.0,
+    lift_m: float = 0.10,
+    close_s: float = 0.8,
+) -> PickOutcome:
+    """Pick an item that rides the belt: `grasp` was planned on it as seen at `t_seen`. The arm
+    meets it at the pre-grasp, arriving with the belt's velocity (the meeting time found by
+    fixed-point iteration on the joint move's duration), then goes down, closes and lifts in the
+    frame the belt carries, braking that frame to rest during the lift."""
+    drive, d = station.drive, station.scene.data
+    e = np.asarray(along_W, float)
+    q0 = drive.state.q(d)
+    t_meet, plan = d.time, None
+    for _ in range(6):
+        X_WG = grasp.X_WG.copy()
+        X_WG[:3, 3] += e * v_belt * (t_meet - t_seen)
+        best = _pre_grasp(drive, hand, X_WG, q0)
+        if best is None:
+            return PickOutcome(False, None, UNREACHABLE)
+        X, ik = best
+        down = _carried_line(
+            drive, X[:3, 3] - X[:3, 2] * PRE_GRASP_M, X[:3, 3], X[:3, :3], e, v_belt, ik.q
+        )
+        if not down.ok:
+            return PickOutcome(False, None, down.reason)
+        qd_goal = down.trajectory.at(0.0)[1]
+        plan = plan_joint_move(
+            q0, down.trajectory.at(0.0)[0], drive.servo.limits, SPEED_FRACTION, qd_goal=qd_goal
+        )
+        if not plan.ok:
+            return PickOutcome(False, None, plan.reason)
+        t_next = d.time + plan.trajectory.duration
+        if abs(t_next - t_meet) < 2e-3:
+            break
+        t_meet = t_next
+    drive.servo.follow(plan.trajectory, d.time)
+    run_for(station, plan.trajectory.duration)
+    follow(station, down, settle_s=0.0)
+    return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt)
+
+
+def _carried_line(drive, p0_W, p1_W, R_W, e_W, v_belt: float, q_start, seconds=None) -> PlanResult:
+    """move_L from p0_W to p1_W in the frame the belt carries, in joint space from q_start."""
+    line = plan_line(p0_W, p1_W, R_W, R_W, v_max=0.25, a_max=1.5, j_max=15.0)
+    return line_in_joint_space(drive.ik, carried(line, e_W, v_belt, seconds), q_start)
+
+
+def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt) -> PickOutcome:
+    """Close while keeping station over the item, then lift while braking to rest."""
+    drive, d = station.drive, station.scene.data
+    q = (
+        drive.servo.trajectory.at(drive.servo.trajectory.duration)[0]
+        if drive.servo.busy
+        else drive.state.q(d)
+    )
+    X = drive.ik.fk(q)
+    dwell = _carried_line(drive, X[:3, 3], X[:3, 3], X[:3, :3], e_W, v_belt, q, close_s)
+    if not dwell.ok:
+        return PickOutcome(True, None, dwell.reason)
+    drive.gripper.close(force_n)
+    follow(station, dwell, settle_s=0.0)
+    q = dwell.trajectory.at(dwell.trajectory.duration)[0]
+    X = drive.ik.fk(q)
+    lift = _carried_line(drive, X[:3, 3], X[:3, 3] + [0, 0, lift_m], X[:3, :3], e_W, v_belt, q, 0)
+    if not lift.ok:
+        return PickOutcome(True, None, lift.reason)
+    follow(station, lift, settle_s=0.3)
     return PickOutcome(True, drive.gripper.held_body(d))

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wastesort.motion.trajectory import ramp_distance
+
 from .ballistics import ReleaseNoise, direction, hit_probability, release_speed
 
 
@@ -71,13 +73,6 @@ class BinTarget:
     p_W: np.ndarray
     yaw: float
     half_opening: tuple[float, float]
-
-
-def ramp_distance(v: np.ndarray, a_max: float, j_max: float) -> np.ndarray:
-    """Distance to go from rest to speed v (or from v to rest), jerk-limited, symmetric ramps."""
-    v = np.asarray(v, float)
-    full = v >= a_max**2 / j_max  # the ramp reaches a_max
-    return np.where(full, 0.5 * v * (v / a_max + a_max / j_max), v * np.sqrt(v / j_max))
 
 
 def _exit(a: float, b: float, c: float) -> float:

@@ -1,0 +1,44 @@
+"""Picking items that ride the belt: the arm meets each at its pre-grasp with the belt's
+velocity and keeps station over it while it goes down, closes and lifts (real MuJoCo)."""
+
+import numpy as np
+import pytest
+
+from wastesort import stations
+from wastesort.bench.perception import support_plane
+from wastesort.dataset.generate import SENSOR_CAMERAS
+from wastesort.grasp.candidate import GraspConstraints
+from wastesort.grasp.hand import robotiq_2f85
+from wastesort.grasp.planners import plan
+from wastesort.perceive.classify import DetectorClassifier
+from wastesort.perceive.oracle import GroundTruthMasks
+from wastesort.perceive.pipeline import PerceptionSettings, perceive
+from wastesort.sense.snapshot import capture_all
+from wastesort.stations.pick import pick_moving
+from wastesort.world.config_file import station_layout
+from wastesort.world.spawn import drop_items
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_an_item_on_the_moving_belt_is_picked_where_it_has_got_to(seed):
+    v = 0.2
+    layout = station_layout("conveyor", belt_speed=v, feed_rate=0.0, items_on_belt=0, items=8)
+    st = stations.build("conveyor", layout, 100 + seed)
+    sc, rng = st.scene, np.random.default_rng(seed)
+    x_hand = st.drive.state.X_WG(sc.data)[0, 3]
+    item = int(rng.integers(8))
+    # Upstream, so that it has settled into riding the belt when the camera sees it.
+    xy = np.array([[x_hand - 0.35 - 3.0 * v, st.belt.y_center + rng.uniform(-0.1, 0.1)]])
+    drop_items(sc, rng, [item], xy, st.belt.top_z)
+    st.run(4.0)
+    t_seen = sc.data.time
+    frames = capture_all(sc, 640, 480, SENSOR_CAMERAS["conveyor"])
+    support = support_plane(st, "conveyor")
+    masks = GroundTruthMasks([it.kind for it in sc.items])
+    seen = perceive(frames, masks, DetectorClassifier(), PerceptionSettings(support=support))
+    grasp = plan("center", seen.objects[0].p_W, robotiq_2f85(), GraspConstraints(support=support))
+    p_seen = sc.p_W(item)
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v)
+    assert out.reached and out.held_body == sc.item_body[item], out.reason
+    # It was carried on a good way between being seen and being held: the arm followed it.
+    assert sc.p_W(item)[0] - p_seen[0] > 0.3
