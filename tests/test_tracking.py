@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from wastesort.perceive.tracking import Track, estimate_belt_speed, fit_offset, intercept
+from wastesort.perceive.tracking import (
+    Track,
+    estimate_belt_speed,
+    fit_offset,
+    intercept,
+    tracks_from_looks,
+)
 
 
 def test_belt_speed_from_two_looks_shrugs_off_a_stranger():
@@ -35,3 +41,13 @@ def test_offset_fit_chooses_the_degree_by_adjusted_r2():
     assert fit.degree == 3 and fit(0.3) == pytest.approx(0.02 + 0.03 - 0.18 + 0.216)
     with pytest.raises(ValueError):
         fit_offset(v[:3], quad[:3])
+
+
+def test_a_rolling_item_keeps_its_own_velocity():
+    p0 = np.array([[-0.8, 0.4, 0.8], [-0.6, 0.55, 0.8]])
+    p1 = np.array([[-0.6, 0.4, 0.8], [-0.5, 0.55, 0.8], [-1.2, 0.3, 0.8]])  # the 2nd lags
+    est = estimate_belt_speed(p0, p1, 1.0)
+    tracks = tracks_from_looks(p0, p1, 3.0, 4.0, est, ["a", "b", "c"])
+    assert est.pairs == 2 and [t.label for t in tracks] == ["a", "b", "c"]
+    assert np.allclose(tracks[1].at(5.0, est.speed), [-0.4, 0.55, 0.8])  # its own 0.1 m/s
+    assert np.allclose(tracks[2].at(5.0, est.speed), [-1.2 + est.speed, 0.3, 0.8])  # belt's

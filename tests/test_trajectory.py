@@ -233,3 +233,13 @@ def test_start_velocity_that_would_overshoot_a_limit_is_refused():
     q_start = np.array(UR5E.q_max) - 1e-3
     res = plan_joint_move(q_start, np.zeros(6), UR5E, qd_start=np.full(6, 3.0))
     assert not res.ok and res.trajectory is None and "overshoot" in res.reason, res.reason
+
+
+def test_a_move_that_trips_ruckigs_step_one_is_still_planned():
+    lim = LIMITS["iiwa14"]
+    q0, q1 = np.zeros(7), np.zeros(7)
+    q0[4], q1[4] = 0.8, 0.7
+    r = plan_joint_move(q0, q1, lim)
+    assert r.ok, r.reason
+    q_end = r.trajectory.at(r.trajectory.duration)[0]
+    assert np.allclose(q_end, q1, atol=1e-9) and 0.2 < r.trajectory.duration < 1.0

@@ -117,12 +117,19 @@ def _ruckig_leg(otg, lim: JointLimits, q0, qd0, q1, qd1) -> tuple[ruckig.Traject
     inp.current_position, inp.current_velocity = list(map(float, q0)), list(map(float, qd0))
     inp.target_position, inp.target_velocity = list(map(float, q1)), list(map(float, qd1))
     inp.max_velocity, inp.max_acceleration = list(lim.v_max), list(lim.a_max)
-    inp.max_jerk = list(lim.j_max)
     traj = ruckig.Trajectory(lim.n)
-    try:
-        result = otg.calculate(inp, traj)
-    except ruckig.RuckigError as e:
-        return None, f"ruckig rejected the input: {str(e).strip()}"
+    # Ruckig's step 1 fails on rare inputs where its polynomial roots are degenerate (the iiwa's
+    # joint 4 from 0.8 to 0.7 rad at rest does): the same move under a jerk limit a hair lower
+    # has well-separated roots and an all but identical profile.
+    for shave in (1.0, 1 - 1e-4, 1 - 1e-3):
+        inp.max_jerk = [j * shave for j in lim.j_max]
+        try:
+            result = otg.calculate(inp, traj)
+            break
+        except ruckig.RuckigError as e:
+            error = e
+    else:
+        return None, f"ruckig rejected the input: {str(error).strip()}"
     if result not in RUCKIG_OK:
         return None, f"ruckig failed: {result}"
     # Ruckig's free version ignores position limits; a leg that must overshoot its goal to shed

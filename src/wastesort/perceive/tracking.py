@@ -28,6 +28,7 @@ class BeltEstimate:
     speed: float  # m/s along the belt
     pairs: int  # items matched between the two looks
     dt: float
+    matches: tuple[tuple[int, int], ...] = ()  # (index at the first look, at the second)
 
 
 def estimate_belt_speed(
@@ -51,7 +52,7 @@ def estimate_belt_speed(
     cross = np.linalg.norm(d - along[..., None] * e, axis=-1)
     ok = (along >= -0.01) & (along <= max_speed * dt) & (cross <= max_cross_m)
     cost = np.where(ok, cross, np.inf)
-    moves, used0, used1 = [], set(), set()
+    moves, pairs, used0, used1 = [], [], set(), set()
     for flat in np.argsort(cost, axis=None):
         i, j = np.unravel_index(flat, cost.shape)
         if not np.isfinite(cost[i, j]):
@@ -61,21 +62,37 @@ def estimate_belt_speed(
         used0.add(i)
         used1.add(j)
         moves.append(along[i, j])
+        pairs.append((int(i), int(j)))
     if not moves:
         return None
-    return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt)
+    return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt, tuple(pairs))
 
 
 @dataclass(frozen=True)
 class Track:
-    """An item as last seen: where, when, and what it is."""
+    """An item as last seen: where, when, and what it is; with its own velocity where two looks
+    measured one (a can rolling on the belt does not ride at the belt's speed)."""
 
     p_W: np.ndarray
     t_seen: float
     label: str | None = None
+    v_W: np.ndarray | None = None
 
     def at(self, t: float, speed: float, along_W=(1.0, 0.0, 0.0)) -> np.ndarray:
-        return self.p_W + speed * (t - self.t_seen) * np.asarray(along_W, float)
+        v = speed * np.asarray(along_W, float) if self.v_W is None else self.v_W
+        return self.p_W + (t - self.t_seen) * v
+
+
+def tracks_from_looks(
+    p0_W: np.ndarray, p1_W: np.ndarray, t0: float, t1: float, est: BeltEstimate, labels=None
+) -> list[Track]:
+    """Tracks of the items at the second look: the matched ones with the velocity their own
+    two positions give, the rest (fed in between) riding at the belt's speed."""
+    v = {j: (np.asarray(p1_W[j]) - p0_W[i]) / (t1 - t0) for i, j in est.matches}
+    return [
+        Track(np.asarray(p), t1, None if labels is None else labels[j], v.get(j))
+        for j, p in enumerate(p1_W)
+    ]
 
 
 def intercept(
