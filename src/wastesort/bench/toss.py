@@ -172,19 +172,13 @@ def theta_sweep(noises: dict[str, ReleaseNoise], bin_index: int = 1, seed: int =
     (ballistics alone, as the paper computed it) and once over the lines the UR5e can follow
     within its joint limits."""
     from wastesort import stations
-    from wastesort.stations.throw import TossGrid, can_follow
+    from wastesort.stations.throw import TossGrid, can_follow, toss_starts
     from wastesort.world.config_file import station_layout
 
     st = stations.build("conveyor", station_layout("conveyor"), seed)
     target = bin_target(st, st.scene.bins[bin_index])
     limits, grid = toss_limits(st), TossGrid()
-    bearing = np.arctan2(target.p_W[1], target.p_W[0])
-    starts = [
-        np.array([r * np.cos(bearing + o), r * np.sin(bearing + o), st.belt.top_z + dz])
-        for r in grid.radius_m
-        for dz in grid.above_belt_m
-        for o in np.radians(grid.bearing_deg)
-    ]
+    starts = toss_starts(st, target, grid)
     curves = {name: {"any_line": [], "ur5e": []} for name in noises}
     for deg in grid.theta_deg:
         plans = [plan_release(p, target, np.radians(deg), limits, ReleaseNoise()) for p in starts]

@@ -63,6 +63,17 @@ def bin_target(station, site: BinSite, item_radius_m: float = 0.04) -> BinTarget
     return BinTarget(p_W, float(np.arctan2(R[1, 0], R[0, 0])), half)
 
 
+def toss_starts(station, target: BinTarget, grid: TossGrid) -> list[np.ndarray]:
+    """The grid's start points for tosses at `target`, in W."""
+    bearing = np.arctan2(target.p_W[1], target.p_W[0])
+    return [
+        np.array([r * np.cos(bearing + o), r * np.sin(bearing + o), station.belt.top_z + dz])
+        for r in grid.radius_m
+        for dz in grid.above_belt_m
+        for o in np.radians(grid.bearing_deg)
+    ]
+
+
 def plan_bin_tosses(
     station,
     target: BinTarget,
@@ -77,17 +88,12 @@ def plan_bin_tosses(
     can follow within its joint limits, for items that fly at `flight_ratio` of the commanded
     speed. Checking a line costs an IK per knot, so this is done once per bin (and ratio) and the
     result reused for every item thrown there."""
-    bearing = np.arctan2(target.p_W[1], target.p_W[0])
-    z_belt = station.belt.top_z
     plans = []
-    for r in grid.radius_m:
-        for dz in grid.above_belt_m:
-            for off in np.radians(grid.bearing_deg):
-                p_S = np.array([r * np.cos(bearing + off), r * np.sin(bearing + off), z_belt + dz])
-                for theta in np.radians(grid.theta_deg):
-                    plan = plan_release(p_S, target, float(theta), limits, noise, flight_ratio)
-                    if plan is not None:
-                        plans.append(plan)
+    for p_S in toss_starts(station, target, grid):
+        for theta in np.radians(grid.theta_deg):
+            plan = plan_release(p_S, target, float(theta), limits, noise, flight_ratio)
+            if plan is not None:
+                plans.append(plan)
     plans.sort(key=lambda p: (-round(p.hit_probability, 3), p.speed))
     feasible = []
     for p in plans:
