@@ -140,8 +140,7 @@ def pick_moving(
         if abs(t_next - t_meet) < 2e-3:
             break
         t_meet = t_next
-    drive.servo.follow(plan.trajectory, d.time)
-    run_for(station, plan.trajectory.duration)
+    follow(station, plan, settle_s=0.0)
     follow(station, down, settle_s=0.0)
     return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt)
 
