@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from wastesort import stations
-from wastesort.bench.perception import support_plane
 from wastesort.dataset.generate import SENSOR_CAMERAS
 from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
@@ -14,6 +13,7 @@ from wastesort.perceive.classify import DetectorClassifier
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.sense.snapshot import capture_all
+from wastesort.stations.calibration import support_plane
 from wastesort.stations.pick import pick_moving
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items

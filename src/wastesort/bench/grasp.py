@@ -29,12 +29,11 @@ from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, nearest_object, perceive
 from wastesort.sense.snapshot import capture_all
+from wastesort.stations.calibration import support_plane
 from wastesort.stations.pick import UNREACHABLE, pick
 from wastesort.stations.stage import settle
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
-
-from .perception import support_plane
 
 GRASP_STATIONS = ("pedestals", "conveyor")
 HEAP_MAX_ITEMS = 8  # the conveyor trials drop 1 to this many items in a heap under the arm

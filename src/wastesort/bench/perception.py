@@ -20,8 +20,8 @@ from wastesort.perceive.detector import Detector
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.perceive.vlm import VlmClassifier, VlmSettings
-from wastesort.sense.cloud import Plane, plane_from_points
 from wastesort.sense.snapshot import capture_all
+from wastesort.stations.calibration import support_plane
 from wastesort.world.config_file import station_layout
 
 CLASSIFIERS = ("detector", "vlm", "oracle")
@@ -49,19 +49,6 @@ class PerceptionBench:
             raise ConfigError("classifier", f"must be one of {', '.join(CLASSIFIERS)}")
         if self.masks not in MASKS:
             raise ConfigError("masks", f"must be one of {', '.join(MASKS)}")
-
-
-def support_plane(st, station: str) -> Plane:
-    """The station's calibrated support, fitted from four of its corner points as the conveyor
-    paper calibrates its belt; a real cell would measure these points once."""
-    if station == "pedestals":
-        z = float(st.pedestal_tops_W[0, 2])
-    elif station == "conveyor":
-        z = float(st.belt.top_z)
-    else:
-        z = 0.0
-    corners = np.array([[0, 0, z], [1, 0, z], [0, 1, z], [1, 1, z]], float)
-    return plane_from_points(corners).facing(np.array([0.0, 0.0, z + 1.0]))
 
 
 def _station(cfg: PerceptionBench, trial: int):

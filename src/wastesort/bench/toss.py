@@ -20,9 +20,9 @@ import numpy as np
 from wastesort.errors import ConfigError
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.stations.pick import pick
-from wastesort.stations.throw import bin_target, plan_bin_tosses, toss, toss_limits
+from wastesort.stations.throw import bin_target, toss, toss_limits, tosses_for
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability
-from wastesort.toss.release import TossPlan, plan_release
+from wastesort.toss.release import plan_release
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual
 
 from .grasp import GraspBench, _in_pool, held, plan_for, scene, wilson95
@@ -40,21 +40,6 @@ class TossBench:
             raise ConfigError("trials", f"must be >= 1, got {self.trials}")
         if not self.grip_n > 0:
             raise ConfigError("grip_n", f"must be > 0, got {self.grip_n}")
-
-
-_BOOK: dict[tuple, list[TossPlan]] = {}  # per process: tosses found for each bin and ratio
-
-
-def tosses_for(station, target, flight_ratio: float = 1.0) -> list[TossPlan]:
-    """The bin's feasible tosses for items flying at `flight_ratio` of the commanded speed: a
-    kind that flies short is thrown faster, which may need other lines than the plain ones."""
-    key = (station.layout.belt_top_z, *np.round(target.p_W, 4), flight_ratio)
-    if key not in _BOOK:
-        _BOOK[key] = plan_bin_tosses(
-            station, target, toss_limits(station), ReleaseNoise(), keep=8,
-            flight_ratio=flight_ratio,
-        )  # fmt: skip
-    return _BOOK[key]
 
 
 def trial(cfg: TossBench, index: int, residual: TossResidual) -> dict:

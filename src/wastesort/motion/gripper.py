@@ -52,6 +52,14 @@ class Gripper:
         self.closing = False
         data.ctrl[self.act] = self.pads.open_ctrl
 
+    def preshape(self, data: mujoco.MjData, fraction: float) -> None:
+        """Command `fraction` of the way from open to closed and stop there: the fingers wait
+        just wider than the item, so closing on it takes a fraction of a full stroke's time (the
+        2F-85's opening is near linear in its command: 83 mm open, 0 at 255, measured here)."""
+        self.closing = False
+        lo, hi = self.pads.open_ctrl, self.pads.closed_ctrl
+        data.ctrl[self.act] = lo + float(np.clip(fraction, 0.0, 1.0)) * (hi - lo)
+
     def close(self, force_n: float = 3.0) -> None:
         self.closing, self.target_force, self._still_s = True, force_n, 0.0
 

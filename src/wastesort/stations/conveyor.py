@@ -8,6 +8,7 @@ and go back to the pool. Bins stand on the far side of the arm, 0.8–1.3 m from
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -37,6 +38,9 @@ class ConveyorStation:
     rng: np.random.Generator
     catch_bin: BinSite  # under the downstream end: where items the arm lets pass land
     parked: list[int] = field(default_factory=list)  # item ids waiting in the pool, next first
+    fed: list[tuple[float, int]] = field(default_factory=list)  # (time, item) of every drop
+    passed: list[tuple[float, int]] = field(default_factory=list)  # (time, item) caught at the end
+    watchers: list[Callable[[], None]] = field(default_factory=list)  # called after every step
     _feed_clock: float = 0.0
 
     def __post_init__(self):
@@ -130,6 +134,7 @@ class ConveyorStation:
         z = self.belt.top_z + resting_height(ext, q) + 0.01
         self.scene.set_item_pose(item, (x, y, z), q)
         self.scene.model.body_gravcomp[self.scene.item_body[item]] = 0.0
+        self.fed.append((float(self.scene.data.time), item))
 
     def park(self, item: int) -> None:
         """Return an item to the pool: floating out of view, gravity compensated, so a parked item
@@ -156,6 +161,9 @@ class ConveyorStation:
                 p_W = self.scene.p_W(it.id)
                 if it.id not in self.parked and self.catch_bin.contains(m, d, p_W):
                     self.park(it.id)
+                    self.passed.append((float(d.time), it.id))
+        for watch in self.watchers:
+            watch()
 
     def run(self, seconds: float) -> None:
         run_for(self, seconds)

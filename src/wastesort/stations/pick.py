@@ -22,6 +22,17 @@ SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper'
 
 
 @dataclass(frozen=True)
+class ToolMoves:
+    """How the tool moves in its straight lines at the item: down, dwell, lift; and how long the
+    arm holds still after the lift before it goes on."""
+
+    v_max: float = 0.25  # m/s
+    a_max: float = 1.5
+    j_max: float = 15.0
+    settle_s: float = 0.3
+
+
+@dataclass(frozen=True)
 class PickOutcome:
     reached: bool
     held_body: int | None  # what both pads hold after the lift and hold
@@ -54,15 +65,34 @@ def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06)) -> PlanResul
     return plan
 
 
-def _pre_grasp(drive, hand: HandGeometry, X_WG: np.ndarray, q0: np.ndarray):
+def same_branch(q: np.ndarray, q_ref) -> bool:
+    """Shoulder and elbow (joints 1 and 2) bent the way they are in q_ref. From where a toss
+    ended, IK can settle in the elbow-down branch, which sweeps the upper arm through the belt."""
+    q_ref = np.asarray(q_ref, float)
+    return bool(np.all(np.sign(q[1:3]) == np.sign(q_ref[1:3])))
+
+
+def solve_in_branch(drive, X: np.ndarray, q0: np.ndarray, q_ref=None):
+    """IK from q0, and from q_ref if that fails or leaves q_ref's branch; None if neither."""
+    seeds = [q0] if q_ref is None else [q0, np.asarray(q_ref, float)]
+    for seed in seeds:
+        ik = drive.ik.solve(X, seed)
+        if ik.ok and (q_ref is None or same_branch(ik.q, q_ref)):
+            return ik
+    return None
+
+
+def _pre_grasp(drive, hand: HandGeometry, X_WG: np.ndarray, q0: np.ndarray, q_ref=None):
     """(X_WT at the grasp, IK at the pre-grasp) for the finger order whose wrist turns less of
-    the two equivalent ones; None if neither pre-grasp is reachable."""
+    the two equivalent ones; None if neither pre-grasp is reachable (in q_ref's branch)."""
     best = None
     for X in (hand.X_WT(X_WG), hand.X_WT(flipped(X_WG))):
         X_pre = X.copy()
         X_pre[:3, 3] -= X[:3, 2] * PRE_GRASP_M
-        ik = drive.ik.solve(X_pre, q0)
-        if ik.ok and (best is None or np.abs(ik.q - q0).sum() < np.abs(best[1].q - q0).sum()):
+        ik = solve_in_branch(drive, X_pre, q0, q_ref)
+        if ik is not None and (
+            best is None or np.abs(ik.q - q0).sum() < np.abs(best[1].q - q0).sum()
+        ):
             best = (X, ik)
     return best
 
@@ -109,30 +139,37 @@ def pick_moving(
     force_n: float = 15.0,
     lift_m: float = 0.10,
     close_s: float = 0.8,
+    speed_fraction: float = SPEED_FRACTION,
+    preshape_margin_m: float | None = None,
+    tool: ToolMoves = ToolMoves(),
 ) -> PickOutcome:
     """Pick an item that rides the belt: `grasp` was planned on it as seen at `t_seen`. The arm
     meets it at the pre-grasp, arriving with the belt's velocity (the meeting time found by
     fixed-point iteration on the joint move's duration), then goes down, closes and lifts in the
-    frame the belt carries, braking that frame to rest during the lift."""
+    frame the belt carries, braking that frame to rest during the lift. With
+    `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way, so
+    that `close_s` can be a fraction of a full stroke's time."""
     drive, d = station.drive, station.scene.data
     e = np.asarray(along_W, float)
     q0 = drive.state.q(d)
+    if preshape_margin_m is not None:
+        drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
     t_meet, plan = d.time, None
     for _ in range(6):
         X_WG = grasp.X_WG.copy()
         X_WG[:3, 3] += e * v_belt * (t_meet - t_seen)
-        best = _pre_grasp(drive, hand, X_WG, q0)
+        best = _pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
         if best is None:
             return PickOutcome(False, None, UNREACHABLE)
         X, ik = best
         down = _carried_line(
-            drive, X[:3, 3] - X[:3, 2] * PRE_GRASP_M, X[:3, 3], X[:3, :3], e, v_belt, ik.q
+            drive, X[:3, 3] - X[:3, 2] * PRE_GRASP_M, X[:3, 3], X[:3, :3], e, v_belt, ik.q, tool
         )
         if not down.ok:
             return PickOutcome(False, None, down.reason)
         qd_goal = down.trajectory.at(0.0)[1]
         plan = plan_joint_move(
-            q0, down.trajectory.at(0.0)[0], drive.servo.limits, SPEED_FRACTION, qd_goal=qd_goal
+            q0, down.trajectory.at(0.0)[0], drive.servo.limits, speed_fraction, qd_goal=qd_goal
         )
         if not plan.ok:
             return PickOutcome(False, None, plan.reason)
@@ -142,16 +179,25 @@ def pick_moving(
         t_meet = t_next
     follow(station, plan, settle_s=0.0)
     follow(station, down, settle_s=0.0)
-    return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt)
+    return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt, tool)
 
 
-def _carried_line(drive, p0_W, p1_W, R_W, e_W, v_belt: float, q_start, seconds=None) -> PlanResult:
-    """move_L from p0_W to p1_W in the frame the belt carries, in joint space from q_start."""
-    line = plan_line(p0_W, p1_W, R_W, R_W, v_max=0.25, a_max=1.5, j_max=15.0)
-    return line_in_joint_space(drive.ik, carried(line, e_W, v_belt, seconds), q_start)
+def _carried_line(
+    drive, p0_W, p1_W, R_W, e_W, v_belt: float, q_start, tool: ToolMoves, seconds=None
+) -> PlanResult:
+    """move_L from p0_W to p1_W in the frame the belt carries, in joint space from q_start; at
+    half the tool's speed where the full one needs a joint beyond its limit (near the base, the
+    wrist turns fast for a small tool move)."""
+    for k in (1.0, 0.5):
+        v, a, j = k * tool.v_max, k * tool.a_max, k * tool.j_max
+        line = plan_line(p0_W, p1_W, R_W, R_W, v_max=v, a_max=a, j_max=j)
+        plan = line_in_joint_space(drive.ik, carried(line, e_W, v_belt, seconds), q_start)
+        if plan.ok:
+            break
+    return plan
 
 
-def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt) -> PickOutcome:
+def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt, tool) -> PickOutcome:
     """Close while keeping station over the item, then lift while braking to rest."""
     drive, d = station.drive, station.scene.data
     q = (
@@ -160,15 +206,16 @@ def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt) -> PickOutco
         else drive.state.q(d)
     )
     X = drive.ik.fk(q)
-    dwell = _carried_line(drive, X[:3, 3], X[:3, 3], X[:3, :3], e_W, v_belt, q, close_s)
+    dwell = _carried_line(drive, X[:3, 3], X[:3, 3], X[:3, :3], e_W, v_belt, q, tool, close_s)
     if not dwell.ok:
         return PickOutcome(True, None, dwell.reason)
     drive.gripper.close(force_n)
     follow(station, dwell, settle_s=0.0)
     q = dwell.trajectory.at(dwell.trajectory.duration)[0]
     X = drive.ik.fk(q)
-    lift = _carried_line(drive, X[:3, 3], X[:3, 3] + [0, 0, lift_m], X[:3, :3], e_W, v_belt, q, 0)
+    p_up = X[:3, 3] + [0, 0, lift_m]
+    lift = _carried_line(drive, X[:3, 3], p_up, X[:3, :3], e_W, v_belt, q, tool, 0)
     if not lift.ok:
         return PickOutcome(True, None, lift.reason)
-    follow(station, lift, settle_s=0.3)
+    follow(station, lift, settle_s=tool.settle_s)
     return PickOutcome(True, drive.gripper.held_body(d))

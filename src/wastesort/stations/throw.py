@@ -18,7 +18,7 @@ from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.release import BinTarget, TossLimits, TossPlan, plan_release
 from wastesort.world.parts import WALL_M, BinSite
 
-from .pick import SPEED_FRACTION, follow
+from .pick import SPEED_FRACTION, follow, solve_in_branch
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,32 @@ def plan_bin_tosses(
     return feasible
 
 
+_BOOK: dict[tuple, list[TossPlan]] = {}  # per process: tosses found for each bin and ratio
+
+
+def tosses_for(station, target: BinTarget, flight_ratio: float = 1.0) -> list[TossPlan]:
+    """The bin's feasible tosses for items flying at `flight_ratio` of the commanded speed (a
+    kind that flies short is thrown faster, which may need other lines than the plain ones),
+    searched once per process for each bin and ratio."""
+    key = (station.layout.belt_top_z, *np.round(target.p_W, 4), flight_ratio)
+    if key not in _BOOK:
+        _BOOK[key] = plan_bin_tosses(
+            station, target, toss_limits(station), ReleaseNoise(), keep=8,
+            flight_ratio=flight_ratio,
+        )  # fmt: skip
+    return _BOOK[key]
+
+
+def at_ratio(
+    plans: list[TossPlan], target: BinTarget, limits: TossLimits, noise: ReleaseNoise, ratio: float
+) -> list[TossPlan]:
+    """The same lines (start and θ) re-solved for an item flying at `ratio` of the commanded
+    speed: cheap, where a fresh search per ratio costs seconds; `toss` checks each still fits
+    the joint limits before it runs one."""
+    out = [plan_release(p.p_start_W, target, p.theta, limits, noise, ratio) for p in plans]
+    return [p for p in out if p is not None]
+
+
 def can_follow(station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0)) -> bool:
     """Can the arm, from where it stands now, run this toss within its joint limits?"""
     q0 = station.drive.state.q(station.scene.data)
@@ -143,9 +169,11 @@ def toss(
     closing_in_tcp=(0.0, 1.0, 0.0),
     limits: TossLimits = TossLimits(),
     watch_s: float = 2.0,
+    speed_fraction: float = SPEED_FRACTION,
 ) -> tuple[TossOutcome, TossPlan | None]:
     """Run the first of `plans` the arm can follow within its joint limits, with `item` in the
-    hand; `rim_z` is the height at which the landing point is taken (the target bin's rim)."""
+    hand; `rim_z` is the height at which the landing point is taken (the target bin's rim).
+    With `watch_s` = 0 it returns as the line ends, the item still in the air."""
     drive, sc = station.drive, station.scene
     d = sc.data
     q0 = drive.state.q(d)
@@ -156,7 +184,7 @@ def toss(
             reason = swing
             continue
         start, line, t_open = swing
-        move = plan_joint_move(q0, start, drive.servo.limits, SPEED_FRACTION)
+        move = plan_joint_move(q0, start, drive.servo.limits, speed_fraction)
         if move.ok:
             break
         reason = move.reason
@@ -168,14 +196,14 @@ def toss(
     body = sc.item_body[item]
     for _ in steps(t_open):
         station.step()
-    held_at_open = _touches_pads(drive.gripper, d, body)  # else it slipped out on the way
+    held_at_open = touches_pads(drive.gripper, d, body)  # else it slipped out on the way
     drive.gripper.open(d)
     t0, released = d.time, None
     p_prev, p_land = sc.p_W(item), None
     for _ in steps(line.duration - t_open + watch_s):
         station.step()
         p = sc.p_W(item)
-        if released is None and not _touches_pads(drive.gripper, d, body):
+        if released is None and not touches_pads(drive.gripper, d, body):
             released = (d.time - t0, p.copy(), _linear_velocity(sc.model, d, body))
         if p_land is None and released and p_prev[2] >= rim_z > p[2]:
             f = (p_prev[2] - rim_z) / (p_prev[2] - p[2])
@@ -190,11 +218,9 @@ def toss(
 def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_ready=None):
     """(start joints, the line in joint space, time of the open command), or why not."""
     R = toss_rotation(plan.u_W, drive.ik.fk(q0)[:3, :3], closing_in_tcp)
-    ik = drive.ik.solve(_pose(plan.p_start_W, R), q0)
-    if not ik.ok and q_ready is not None:  # IK may miss it from where a grasp ended
-        ik = drive.ik.solve(_pose(plan.p_start_W, R), np.asarray(q_ready, float))
-    if not ik.ok:
-        return f"toss start unreachable: {ik.reason}"
+    ik = solve_in_branch(drive, _pose(plan.p_start_W, R), q0, q_ready)
+    if ik is None:
+        return "toss start unreachable"
     # The tool turns with the base about the vertical: holding its heading in W instead would
     # ask the last wrist joint to spin against the base at the base's rate.
     p_stop = plan.p_start_W + plan.s_stop * plan.u_W
@@ -211,7 +237,7 @@ def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_read
     return ik.q, swing.trajectory, t_open
 
 
-def _touches_pads(gripper, d: mujoco.MjData, body: int) -> bool:
+def touches_pads(gripper, d: mujoco.MjData, body: int) -> bool:
     _, _, left, right = gripper.pad_forces(d)
     return body in left or body in right
 

@@ -1,0 +1,430 @@
+"""The main job: seed 001's conveyor station sorting, closed-loop, for a stretch of simulated time.
+
+The state machine, each state logged as an event:
+  look ×2 (Δt = 1 s) → belt speed → [look → choose → pick (meet the item where it will be) →
+  toss | place → look …], idling over the belt when nothing can be met.
+Perception is one overhead RGB-D frame: detector masks (or the simulator's), the chosen material
+classifier, back-projection onto the calibrated belt plane. Tracks carry each item's own
+velocity from consecutive looks. Looks happen while the arm is away from the belt (after a
+release), so it hides nothing; each costs `latency_s` of simulated time before anything acts
+on it. The arm tosses from where its grasp ended and picks again from where its toss ended:
+there is no home pose in the cycle.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from wastesort import stations
+from wastesort.errors import ConfigError
+from wastesort.grasp.candidate import GraspConstraints
+from wastesort.grasp.hand import robotiq_2f85
+from wastesort.grasp.planners import plan
+from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, majority_item
+from wastesort.perceive.detector import Detector
+from wastesort.perceive.oracle import GroundTruthMasks
+from wastesort.perceive.pipeline import PerceptionSettings, perceive
+from wastesort.perceive.tracking import Track, estimate_belt_speed
+from wastesort.perceive.vlm import VlmClassifier, VlmSettings
+from wastesort.sense.camera import RGBDCamera
+from wastesort.toss.ballistics import ReleaseNoise
+from wastesort.toss.residual import TossResidual, load_residual
+from wastesort.world.config_file import station_layout
+
+from .calibration import support_plane
+from .ledger import EventLog, Ledger, fraction, rate_per_hour
+from .pick import ToolMoves, pick_moving
+from .place import place
+from .schedule import SCHEDULES, choose
+from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
+
+PLACEMENTS = ("toss", "place")
+CLASSIFIERS = ("detector", "vlm", "oracle")
+PICKERS = ("center", "gpd")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    placement: str = "toss"
+    minutes: float = 2.0  # simulated; the run stops at this or at `items`, whichever comes first
+    items: int | None = None  # stop once this many lots have a fate
+    belt_speed: float = 0.2
+    feed_rate: float = 1.0  # items per second onto the belt: more than one arm can take
+    classifier: str = "detector"
+    masks: str = "model"  # model: the shipped detector's; truth: the simulator's
+    picker: str = "center"
+    schedule: str = "fifo"
+    seed: int = 0
+    residual: bool = True
+    speed_fraction: float = 1.0  # of the UR5e's datasheet joint limits
+    grip_n: float = 25.0  # firmer than the toss bench's 15 N: full-speed swings shake items loose
+    latency_s: float = 0.15  # simulated time from a look to acting on it
+    window_x: tuple[float, float] = (-0.55, 0.35)  # where along the belt the arm picks, m
+    max_tries: int = 2  # grasps per item before it is let pass
+    close_s: float = 0.3  # dwell over the item while the fingers close on it
+    preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
+    tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
+    vlm: VlmSettings = field(default_factory=VlmSettings)
+
+    def validate(self) -> None:
+        for name, value, known in (
+            ("placement", self.placement, PLACEMENTS),
+            ("classifier", self.classifier, CLASSIFIERS),
+            ("masks", self.masks, ("model", "truth")),
+            ("picker", self.picker, PICKERS),
+            ("schedule", self.schedule, SCHEDULES),
+        ):
+            if value not in known:
+                raise ConfigError(name, f"unknown {value!r}; known: {', '.join(known)}")
+        if not self.minutes > 0:
+            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
+        if self.items is not None and self.items < 1:
+            raise ConfigError("items", f"must be >= 1, got {self.items}")
+        if not 0 < self.belt_speed <= 0.6:
+            raise ConfigError("belt_speed", f"must be in (0, 0.6] m/s, got {self.belt_speed}")
+        if not 0 < self.speed_fraction <= 1:
+            raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
+        if self.feed_rate < 0:
+            raise ConfigError("feed_rate", f"must be >= 0, got {self.feed_rate}")
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    events: list[dict]
+    lots: list[dict]
+
+
+@dataclass
+class Seen:
+    """One look: the tracks the robot uses, and what the ledger needs to know of them."""
+
+    tracks: list[Track]  # each labelled with the bin its classifier chose
+    objects: list  # FusedObject per track
+    items: list[int]  # ground-truth item id per track (−1: none), for the accounting only
+    t: float
+
+
+class Eyes:
+    """The overhead camera and the perception step on its frames."""
+
+    def __init__(self, st, cfg: RunConfig, model: Path | None):
+        sc = st.scene
+        cam = st.layout.camera
+        self.st, self.cfg = st, cfg
+        self.camera = RGBDCamera(sc.model, "overhead", cam.width, cam.height)
+        kinds = [it.kind for it in sc.items]
+        self.masks = GroundTruthMasks(kinds) if cfg.masks == "truth" else Detector(model)
+        if cfg.classifier == "oracle":
+            self.classifier = OracleClassifier(kinds)
+        elif cfg.classifier == "vlm":
+            self.classifier = VlmClassifier(cfg.vlm)
+        else:
+            self.classifier = DetectorClassifier()
+        self.settings = PerceptionSettings(support=support_plane(st, "conveyor"))
+        self.looks = 0
+
+    def look(self) -> Seen:
+        sc = self.st.scene
+        frame = self.camera.capture(sc.data, sc.geom_item)
+        seen = perceive([frame], self.masks, self.classifier, self.settings, seed=self.looks)
+        self.looks += 1
+        tracks, items = [], []
+        for o in seen.objects:
+            tracks.append(Track(o.p_WO, float(sc.data.time), o.bin.value))
+            items.append(majority_item(frame.seg, o.views[0].mask))
+        return Seen(tracks, seen.objects, items, float(sc.data.time))
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+def follow_tracks(prev: Seen | None, now: Seen, speed: float, radius_m: float = 0.06) -> list:
+    """Give each track of `now` the velocity its own move since `prev` shows, where an item of
+    `prev`, carried on at the belt's speed, lands within `radius_m` of it (greedy, nearest
+    first); returns those velocities' along-belt parts."""
+    if prev is None or not prev.tracks or not now.tracks or now.t - prev.t < 0.3:
+        return []
+    pred = np.array([tr.at(now.t, speed) for tr in prev.tracks])
+    cur = np.array([tr.p_W for tr in now.tracks])
+    dist = np.linalg.norm(pred[:, None, :2] - cur[None, :, :2], axis=-1)
+    used_prev, used_now, along = set(), set(), []
+    for flat in np.argsort(dist, axis=None):
+        i, j = np.unravel_index(flat, dist.shape)
+        if dist[i, j] > radius_m:
+            break
+        if i in used_prev or j in used_now:
+            continue
+        used_prev.add(i)
+        used_now.add(j)
+        v = (cur[j] - prev.tracks[i].p_W) / (now.t - prev.t)
+        v[2] = 0.0
+        t = now.tracks[j]
+        now.tracks[j] = Track(t.p_W, t.t_seen, t.label, v)
+        along.append(float(v[0]))
+    return along
+
+
+class ConveyorRun:
+    """One episode's state: the station, what the robot knows (tracks, belt speed), the books."""
+
+    def __init__(self, cfg: RunConfig, model: Path | None, out_dir: Path | None, progress=None):
+        cfg.validate()
+        self.cfg = cfg
+        layout = station_layout("conveyor", belt_speed=cfg.belt_speed, feed_rate=cfg.feed_rate)
+        self.st = st = stations.build("conveyor", layout, cfg.seed)
+        self.d = st.scene.data
+        self.t0 = float(self.d.time)
+        self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
+        self.ledger = Ledger(st, self.log)
+        self.eyes = Eyes(st, cfg, model)
+        self.hand = robotiq_2f85()
+        self.residual = load_residual() if cfg.residual else TossResidual()
+        self.limits, self.noise = toss_limits(st), ReleaseNoise()
+        self.sites = {b.bin.value: b for b in self.ledger.sorting_bins}
+        self.targets = {name: bin_target(st, site) for name, site in self.sites.items()}
+        self.tosses = (
+            {name: tosses_for(st, t) for name, t in self.targets.items()}
+            if cfg.placement == "toss"
+            else {}
+        )
+        self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
+                      "idle_s": 0.0, "looks": 0}  # fmt: skip
+        self.tries: dict[int, int] = {}  # grasps per lot
+        self.speed = self.first_speed = 0.0  # the belt's, as the robot estimates it
+        self.samples: list[float] = []  # along-belt velocities of items seen twice
+        self.prev: Seen | None = None
+        self._steps = 0
+        self._progress = progress
+        st.watchers.append(self._watch)
+
+    def _watch(self) -> None:
+        self._steps += 1
+        if self._steps % 25 == 0:  # every 0.05 s
+            self.ledger.watch()
+            if self._progress:
+                self._progress(0.05)
+
+    def look(self) -> Seen:
+        """A look, its tracks given velocities from the previous look, the belt speed refined:
+        one item seen twice over a second moves 0.2 m, so a centre off by a few mm in one view
+        skews one sample; the median of the recent samples is the estimate."""
+        return self._take(self.prev, self.eyes.look())
+
+    def _take(self, prev: Seen | None, now: Seen) -> Seen:
+        self.stats["looks"] += 1
+        # Gated by the first estimate: an item lifted by the arm or stuck against another moves
+        # at no belt speed, and a few of those would drag the median along.
+        v0 = self.first_speed
+        self.samples += [
+            v for v in follow_tracks(prev, now, self.speed) if abs(v - v0) <= 0.3 * v0 + 0.02
+        ]
+        if len(self.samples) >= 3:
+            self.speed = float(np.median(self.samples[-30:]))
+        self.prev = now
+        for item in now.items:
+            if item >= 0:
+                self.ledger.seen(item)
+        return now
+
+    def estimate_belt_speed(self) -> Seen:
+        """The paper's: the same items in two looks 1 s apart. Returns the second look."""
+        first = self.look()
+        self.st.run(1.0)
+        now = self.eyes.look()
+        est = estimate_belt_speed(
+            np.array([t.p_W for t in first.tracks]).reshape(-1, 3),
+            np.array([t.p_W for t in now.tracks]).reshape(-1, 3),
+            now.t - first.t,
+        )
+        self.speed = self.first_speed = est.speed if est is not None else 0.0
+        self.log.add(self.d.time, "belt_speed", speed=round(self.speed, 4),
+                     pairs=est.pairs if est else 0)  # fmt: skip
+        return self._take(first, now)
+
+    def candidates(self, now: Seen) -> tuple[list[int], list]:
+        """Tracks worth a grasp, and the best grasp on each: items of a bin the station has,
+        not tried too often, with a grasp the planner finds; items of other bins ride on to the
+        end of the line, as on a real one."""
+        cfg, ledger = self.cfg, self.ledger
+        usable, grasps = [], []
+        for k, (tr, item, o) in enumerate(zip(now.tracks, now.items, now.objects)):
+            lot = ledger.lot_of(item) if item >= 0 else None
+            if tr.label not in self.sites or (lot and self.tries.get(lot.lot, 0) >= cfg.max_tries):
+                continue
+            others = [x.p_W for x in now.objects if x is not o]
+            cons = GraspConstraints(support=self.eyes.settings.support,
+                                    obstacles_W=np.vstack(others) if others else None)  # fmt: skip
+            g = plan(cfg.picker, o.p_W, self.hand, cons, o.p_W, rng=np.random.default_rng(k))
+            if g.best is not None:
+                usable.append(k)
+                grasps.append(g.best)
+        return usable, grasps
+
+    def step(self, now: Seen) -> Seen:
+        """Act on a look: pick and release one item, or idle a moment; then look again."""
+        cfg, st = self.cfg, self.st
+        st.run(cfg.latency_s)
+        usable, grasps = self.candidates(now)
+        tracks = [now.tracks[k] for k in usable]
+        pick_s = 1.2 * (1 + cfg.belt_speed)
+        choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
+                        cfg.schedule, cfg.speed_fraction) if tracks else None  # fmt: skip
+        if choice is None:
+            self.log.add(self.d.time, "idle", tracks=len(tracks))
+            st.run(0.25)
+            self.stats["idle_s"] += 0.25
+        else:
+            self.cycle(now, usable[choice.index], grasps[choice.index], choice)
+        return self.look()
+
+    def cycle(self, now: Seen, k: int, grasp, choice) -> None:
+        """Pick the chosen item where it will be, then toss or place it."""
+        cfg, st, d, log, stats = self.cfg, self.st, self.d, self.log, self.stats
+        track, item = now.tracks[k], now.items[k]
+        lot = self.ledger.lot_of(item) if item >= 0 else None
+        if choice.wait_s > 0:
+            log.add(d.time, "wait", seconds=round(choice.wait_s, 3))
+            stats["idle_s"] += choice.wait_s
+            st.run(choice.wait_s)
+        v = track.v_W if track.v_W is not None else np.array([self.speed, 0.0, 0.0])
+        v_along = float(np.linalg.norm(v[:2]))
+        e = v / v_along if v_along > 1e-3 else np.array([1.0, 0.0, 0.0])
+        # How far the track's prediction is from the item now: ground truth, for the log only.
+        p_true = st.scene.p_W(item) if item >= 0 else None
+        err = (
+            None if p_true is None else np.linalg.norm((track.at(d.time, self.speed) - p_true)[:2])
+        )
+        log.add(d.time, "reach", lot=None if lot is None else lot.lot,
+                p_meet=[round(float(x), 3) for x in choice.p_meet_W],
+                track_error_m=None if err is None else round(float(err), 4))  # fmt: skip
+        stats["grasps_attempted"] += 1
+        if lot is not None:
+            self.tries[lot.lot] = self.tries.get(lot.lot, 0) + 1
+            lot.grasps += 1
+        out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
+                          close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
+                          preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool)  # fmt: skip
+        # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
+        # the books follow what it really holds.
+        body = st.drive.gripper.held_body(d)
+        bodies = list(st.scene.item_body)
+        held_item = bodies.index(body) if body in bodies else -1
+        if held_item >= 0 and held_item != item:
+            log.add(d.time, "grasped_other", lot=None if lot is None else lot.lot)
+            item, lot = held_item, self.ledger.lot_of(held_item)
+        if lot is None:
+            _, _, left, right = st.drive.gripper.pad_forces(d)
+            bodies = list(st.scene.item_body)
+            touched = sorted(bodies.index(b) if b in bodies else -1 for b in left | right)
+            log.add(d.time, "grasp_failed", lot=None if lot is None else lot.lot,
+                    reason=out.reason or "nothing held", touched=touched,
+                    gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
+            st.drive.gripper.open(d)
+            return
+        stats["grasps_succeeded"] += 1
+        bin_name, kind = track.label, now.objects[k].kind
+        log.add(d.time, "grasped", lot=lot.lot, label=kind, bin=bin_name)
+        self.look()  # the arm is up and leaving: the look a second before the next one
+        site, target = self.sites[bin_name], self.targets[bin_name]
+        ran, reason = False, ""
+        if cfg.placement == "toss":
+            plans = at_ratio(self.tosses[bin_name], target, self.limits, self.noise,
+                             self.residual.ratio(kind))  # fmt: skip
+            res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
+                             watch_s=0.0, speed_fraction=cfg.speed_fraction)  # fmt: skip
+            if used is None:  # a kind that flies short may need other lines: search once for it
+                plans = tosses_for(st, target, self.residual.ratio(kind))
+                res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
+                                 watch_s=0.0, speed_fraction=cfg.speed_fraction)  # fmt: skip
+            ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
+        if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
+            if cfg.placement == "toss":
+                log.add(d.time, "place_instead", lot=lot.lot, reason=reason)
+            # Dropped from above the belt's height: a joint move down to the rim from the belt
+            # swings the hand through the belt's edge.
+            above = st.belt.top_z + 0.1 - float(target.p_W[2])
+            res = place(
+                st, st.scene.item_body[item], target, above, speed_fraction=cfg.speed_fraction
+            )
+            ran, held_at_open, reason = res.placed, res.held_at_open, res.reason
+        if not ran or not held_at_open:  # no toss it could run, or it slipped out on the way
+            log.add(d.time, "dropped", lot=lot.lot, reason=reason or "slipped before the release")
+            st.drive.gripper.open(d)
+            stats["dropped"] += 1
+            self.ledger.dropped(lot)
+            return
+        stats["released"] += 1
+        log.add(d.time, "released", lot=lot.lot, target=site.name)
+        self.ledger.released(lot, site.name, bin_name)
+
+    def finish(self, wall_s: float) -> RunResult:
+        """Let what is in the air come down, then close the books."""
+        t_stop = self.d.time
+        while self.ledger.loose and self.d.time < t_stop + 3.0:
+            self.st.run(0.1)
+        self.ledger.sync()
+        self.ledger.watch()
+        self.eyes.close()
+        self.log.close()
+        summary = _summary(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
+                           self.speed)  # fmt: skip
+        return RunResult(summary, self.log.events, self.ledger.rows())
+
+
+def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,
+        progress=None, recorder=None) -> RunResult:  # fmt: skip
+    wall0 = time.perf_counter()
+    r = ConveyorRun(cfg, model, out_dir, progress)
+    if recorder is not None:
+        r.st.watchers.append(lambda: recorder.step(r.st))
+    end = r.t0 + 60.0 * cfg.minutes
+    now = r.estimate_belt_speed()
+    while True:
+        r.ledger.sync()
+        if r.d.time >= end or (cfg.items is not None and r.ledger.settled() >= cfg.items):
+            break
+        now = r.step(now)
+    return r.finish(time.perf_counter() - wall0)
+
+
+def _summary(cfg: RunConfig, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
+             speed: float) -> dict:  # fmt: skip
+    c = ledger.counts()
+    released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
+    in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
+    landed = c["sorted"] + c["wrong_bin"] + c["missed"]
+    return {
+        "station": "conveyor",
+        "placement": cfg.placement,
+        "seed": cfg.seed,
+        "masks": cfg.masks,
+        "classifier": cfg.classifier,
+        "picker": cfg.picker,
+        "schedule": cfg.schedule,
+        "belt_speed": cfg.belt_speed,
+        "belt_speed_estimate": round(speed, 4),
+        "sim_seconds": round(sim_s, 2),
+        "wall_seconds": round(wall_s, 2),
+        "items_fed": len(ledger.lots),
+        "items_seen": sum(lot.seen for lot in ledger.lots),
+        "grasps_attempted": stats["grasps_attempted"],
+        "grasps_succeeded": stats["grasps_succeeded"],
+        "released": stats["released"],
+        "landed_correct": c["sorted"],
+        "landed_wrong": c["wrong_bin"],
+        "missed_bins": c["missed"],
+        "dropped": stats["dropped"],
+        "passed": c["passed"],
+        "grasps_per_hour": rate_per_hour(stats["grasps_succeeded"], sim_s),
+        "tosses_per_hour": rate_per_hour(stats["released"], sim_s),
+        "sorted_per_hour": rate_per_hour(c["sorted"], sim_s),
+        "toss_accuracy": fraction(in_target, len(released)),
+        "sort_accuracy": fraction(c["sorted"], landed),
+        "purity_by_bin": ledger.purity_by_bin(),
+        "idle_seconds": round(stats["idle_s"], 2),
+    }

@@ -1,0 +1,178 @@
+"""The run's accounting: every item the belt brings (a *lot*: the feeder recycles its pool, so
+one body comes round many times), what the robot did with it, and where it came to rest.
+
+It reads the simulator's ground truth (which body is which item, where it rests) and nothing
+of it reaches the robot's decisions. Fates, final for a lot:
+- `sorted`: released by the arm and at rest in the bin of its true material;
+- `wrong_bin`: at rest in another sorting bin (a wrong label, or a toss that went astray);
+- `missed`: released and at rest in no sorting bin (floor, rim, back on the belt);
+- `dropped`: lost from the pads between the grasp and the release, and off the belt;
+- `passed`: carried off the belt's end into the catch bin, never released by the arm;
+- `residual`: the same, for an item the station has no sorting bin for (glass, say): the end of
+  the line is where it belongs.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual")
+REST_SPEED = 0.03  # m/s: slower than this, an item has come to rest
+FLIGHT_MOST_S = 6.0  # an item released this long ago and still not at rest in a bin: missed
+
+
+@dataclass
+class Lot:
+    lot: int
+    item: int
+    kind: str
+    bin: str  # the bin its true material goes to
+    t_fed: float
+    seen: bool = False
+    grasps: int = 0
+    label: str | None = None  # the bin the robot's classifier chose
+    target: str | None = None  # the bin site it was thrown or placed at
+    t_release: float | None = None
+    landed_in: str | None = None  # the sorting bin site it rests in
+    p_rest_W: list[float] | None = None  # where a released item came to rest
+    fate: str | None = None
+    t_fate: float | None = None
+
+
+class EventLog:
+    """Every state change of the run, in order; each also appended to `path` as it happens, so
+    what a run has done survives its interruption."""
+
+    def __init__(self, path: Path | None = None):
+        self.events: list[dict] = []
+        self._file = None
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = path.open("w")
+
+    def add(self, t: float, event: str, **fields) -> None:
+        e = {"t": round(float(t), 3), "event": event} | fields
+        self.events.append(e)
+        if self._file:
+            self._file.write(json.dumps(e) + "\n")
+            self._file.flush()
+
+    def close(self) -> None:
+        if self._file:
+            self._file.close()
+
+
+class Ledger:
+    def __init__(self, station, log: EventLog):
+        self.st, self.log = station, log
+        self.lots: list[Lot] = []
+        self.current: dict[int, Lot] = {}  # item id → its lot now in play
+        self.loose: list[Lot] = []  # released or dropped, not yet at rest
+        self._fed = self._passed = 0
+        self.sorting_bins = [b for b in station.scene.bins if b is not station.catch_bin]
+        self.bin_names = {b.bin.value for b in self.sorting_bins}
+        self.sync()
+
+    def sync(self) -> None:
+        """Take in the feeder's drops and the catch bin's catches since the last call."""
+        st, sc = self.st, self.st.scene
+        for t, item in st.fed[self._fed :]:
+            it = sc.items[item]
+            lot = Lot(len(self.lots), item, it.kind, it.bin.value, t)
+            self.lots.append(lot)
+            self.current[item] = lot
+        self._fed = len(st.fed)
+        for t, item in st.passed[self._passed :]:
+            lot = self.current.get(item)
+            if lot is not None and lot.fate is None:
+                if lot.t_release is not None:
+                    fate = "missed"
+                elif lot.bin in self.bin_names:
+                    fate = "passed"
+                else:
+                    fate = "residual"
+                self._final(lot, fate, t)
+        self._passed = len(st.passed)
+
+    def lot_of(self, item: int) -> Lot | None:
+        lot = self.current.get(item)
+        return lot if lot is not None and lot.fate is None else None
+
+    def seen(self, item: int) -> None:
+        lot = self.lot_of(item)
+        if lot is not None and not lot.seen:
+            lot.seen = True
+            self.log.add(self.st.scene.data.time, "seen", lot=lot.lot, kind=lot.kind)
+
+    def released(self, lot: Lot, target: str, label: str) -> None:
+        lot.t_release, lot.target, lot.label = float(self.st.scene.data.time), target, label
+        self.loose.append(lot)
+
+    def dropped(self, lot: Lot) -> None:
+        self.loose.append(lot)
+
+    def watch(self) -> None:
+        """Settle the fates of loose items that have come to rest (call every few steps)."""
+        sc, st = self.st.scene, self.st
+        m, d = sc.model, sc.data
+        for lot in list(self.loose):
+            if lot.fate is not None:
+                self.loose.remove(lot)
+                continue
+            p = sc.p_W(lot.item)
+            resting = sc.item_speed(lot.item) < REST_SPEED
+            site = next((b for b in self.sorting_bins if b.contains(m, d, p)), None)
+            on_belt = (
+                p[2] > st.belt.top_z - 0.02 and abs(p[1] - st.belt.y_center) < st.belt.width / 2
+            )
+            if lot.t_release is None:  # dropped: back in play if it fell on the belt
+                if on_belt and resting:
+                    self.loose.remove(lot)
+                elif resting:
+                    self._final(lot, "dropped", d.time)
+                continue
+            if site is not None and resting:
+                lot.landed_in = site.name
+                self._final(lot, "sorted" if site.bin.value == lot.bin else "wrong_bin", d.time)
+            elif resting and not on_belt or d.time - lot.t_release > FLIGHT_MOST_S:
+                self._final(lot, "missed", d.time)
+
+    def _final(self, lot: Lot, fate: str, t: float) -> None:
+        lot.fate, lot.t_fate = fate, float(t)
+        if lot.t_release is not None:
+            lot.p_rest_W = [round(float(x), 4) for x in self.st.scene.p_W(lot.item)]
+        self.log.add(t, fate, lot=lot.lot, kind=lot.kind, bin=lot.bin, target=lot.target,
+                     landed_in=lot.landed_in)  # fmt: skip
+        if lot in self.loose:
+            self.loose.remove(lot)
+        if fate not in ("passed", "residual"):  # back to the pool (the catch bin parks its own)
+            self.st.park(lot.item)
+            self.current.pop(lot.item, None)
+
+    def settled(self) -> int:
+        """Lots whose fate is final."""
+        return sum(lot.fate is not None for lot in self.lots)
+
+    def counts(self) -> dict[str, int]:
+        return {f: sum(lot.fate == f for lot in self.lots) for f in FATES}
+
+    def purity_by_bin(self) -> dict[str, float | None]:
+        out = {}
+        for b in self.sorting_bins:
+            inside = [lot for lot in self.lots if lot.landed_in == b.name]
+            right = sum(lot.bin == b.bin.value for lot in inside)
+            out[b.name] = round(right / len(inside), 4) if inside else None
+        return out
+
+    def rows(self) -> list[dict]:
+        return [asdict(lot) for lot in self.lots]
+
+
+def rate_per_hour(count: int, sim_seconds: float) -> float:
+    return round(3600.0 * count / sim_seconds, 1) if sim_seconds > 0 else 0.0
+
+
+def fraction(k: int, n: int) -> float | None:
+    return round(k / n, 4) if n else None
