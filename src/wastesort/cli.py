@@ -347,6 +347,61 @@ def fit_grasp_scorer(
     report(result | {"out": str(out)}, as_json, "grasp scorer")
 
 
+@app.command("run")
+@user_errors
+def run_station(
+    station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
+    placement: str = typer.Option("toss", help="toss | place"),
+    items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
+    minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
+    belt_speed: float = typer.Option(0.2, help="m/s"),
+    feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
+    classifier: str = typer.Option("detector", help="detector | vlm | oracle"),
+    masks: str = typer.Option(
+        "model", help="model (the shipped detector's) | truth (the simulator's)"
+    ),
+    picker: str = typer.Option("center", help="center (2D, the paper's) | gpd"),
+    schedule: str = typer.Option("fifo", help="fifo | nearest"),
+    seed: int = typer.Option(0),
+    residual: bool = typer.Option(True, help="Correct each kind's toss by the shipped residual."),
+    out: Path | None = typer.Option(None, help="Folder for summary, events, plots (and video)."),
+    video: bool = typer.Option(False, "--video", help="Also write run.mp4 (overhead + side)."),
+    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
+    vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
+    vlm_base_url: str | None = typer.Option(None, help="OpenAI-compatible endpoint."),
+    vlm_api_key: str | None = typer.Option(None, help="Key for the endpoint."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """The main job: sort what the belt brings, closed-loop, and report how it went."""
+    from wastesort.perceive.vlm import VlmSettings
+    from wastesort.stations.conveyor_run import RunConfig, run, write_outputs
+    from wastesort.stations.video import Video
+
+    if station != "conveyor":
+        raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
+    vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
+    cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks, picker,
+                    schedule, seed, residual, vlm=vlm)  # fmt: skip
+    cfg.validate()
+    if masks == "model":
+        from wastesort.perceive.detector import Detector
+
+        Detector(model, threads=1)  # a missing or broken model fails now, before the run
+    if out is not None and out.exists() and not out.is_dir():
+        raise ConfigError("out", f"{out} is a file, not a folder")
+    recording = Video() if video else None
+    result = with_bar(f"{placement} run, {minutes:g} simulated min", round(60 * minutes),
+                      lambda a: run(cfg, model, out, a, recording))  # fmt: skip
+    if out is not None:
+        write_outputs(result, out, recording)
+    skip = ("purity_by_bin",)
+    report(result.summary, as_json, f"conveyor {placement} run, seed {seed}", skip)
+    if not as_json:
+        console.print(f"purity by bin: {result.summary['purity_by_bin']}")
+        if out is not None:
+            console.print(f"wrote {out}/ (summary.json, events.jsonl, lots.jsonl, plots)")
+
+
 @app.command("move-demo")
 @user_errors
 def move_demo(
@@ -543,6 +598,50 @@ def fit_toss_residual(
     save_residual(out, residual, per_kind, f"wastesort fit-toss-residual --data {data.name}")
     report({"kinds": len(residual.ratios), "ratios": residual.ratios, "out": str(out)}, as_json,
            "toss residual")  # fmt: skip
+
+
+@bench_app.command("run")
+@user_errors
+def bench_run(
+    station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
+    episodes: int = typer.Option(4, help="Episodes per placement, each with its own seed."),
+    workers: int = typer.Option(1, help="Processes."),
+    seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
+    out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
+    placement: list[str] = typer.Option(["toss", "place"], help="toss and/or place."),
+    minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
+    belt_speed: float = typer.Option(0.2, help="m/s"),
+    feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
+    masks: str = typer.Option("model", help="model | truth"),
+    classifier: str = typer.Option("detector", help="detector | oracle"),
+    picker: str = typer.Option("center", help="center | gpd"),
+    schedule: str = typer.Option("fifo", help="fifo | nearest"),
+    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """Episodes of the main job in a process pool, resumable; means with 95 % intervals."""
+    from wastesort.bench.episodes import EpisodeBench, run_episodes
+    from wastesort.stations.conveyor_run import RunConfig
+
+    if station != "conveyor":
+        raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
+    if classifier == "vlm":
+        raise ConfigError(
+            "classifier", "bench run takes detector or oracle; vlm runs one at a time"
+        )
+    cfg = RunConfig(
+        minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
+        masks=masks, picker=picker, schedule=schedule,
+    )  # fmt: skip
+    bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
+    bench.validate()
+    if masks == "model":
+        from wastesort.perceive.detector import Detector
+
+        Detector(model, threads=1)
+    total = episodes * len(placement)
+    result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, workers, a))
+    report(result, as_json, f"conveyor episodes ({episodes} × {', '.join(placement)})")
 
 
 @bench_app.command("sim")

@@ -49,7 +49,9 @@ def estimate_belt_speed(
         return None
     d = p1[None, :, :] - p0[:, None, :]  # (i, j): from item i at t0 to item j at t1
     along = d @ e
-    cross = np.linalg.norm(d - along[..., None] * e, axis=-1)
+    # Across the belt, in its plane: a centre's height changes with the side a camera sees.
+    off = d - along[..., None] * e
+    cross = np.linalg.norm(off[..., :2], axis=-1)
     ok = (along >= -0.01) & (along <= max_speed * dt) & (cross <= max_cross_m)
     cost = np.where(ok, cross, np.inf)
     moves, pairs, used0, used1 = [], [], set(), set()

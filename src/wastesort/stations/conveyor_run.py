@@ -13,6 +13,7 @@ there is no home pose in the cycle.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,6 +98,7 @@ class RunResult:
     summary: dict
     events: list[dict]
     lots: list[dict]
+    bins: list[dict]  # the sorting bins: name, centre, size, yaw, for the landing plot
 
 
 @dataclass
@@ -232,15 +234,18 @@ class ConveyorRun:
         return now
 
     def estimate_belt_speed(self) -> Seen:
-        """The paper's: the same items in two looks 1 s apart. Returns the second look."""
-        first = self.look()
-        self.st.run(1.0)
-        now = self.eyes.look()
-        est = estimate_belt_speed(
-            np.array([t.p_W for t in first.tracks]).reshape(-1, 3),
-            np.array([t.p_W for t in now.tracks]).reshape(-1, 3),
-            now.t - first.t,
-        )
+        """The paper's: the same items in two looks 1 s apart (again, until two looks share an
+        item). Returns the second look."""
+        est = None
+        while est is None and self.d.time < self.t0 + 30.0:  # until two looks share an item
+            first = self.look()
+            self.st.run(1.0)
+            now = self.eyes.look()
+            est = estimate_belt_speed(
+                np.array([t.p_W for t in first.tracks]).reshape(-1, 3),
+                np.array([t.p_W for t in now.tracks]).reshape(-1, 3),
+                now.t - first.t,
+            )
         self.speed = self.first_speed = est.speed if est is not None else 0.0
         self.log.add(self.d.time, "belt_speed", speed=round(self.speed, 4),
                      pairs=est.pairs if est else 0)  # fmt: skip
@@ -317,9 +322,8 @@ class ConveyorRun:
         if held_item >= 0 and held_item != item:
             log.add(d.time, "grasped_other", lot=None if lot is None else lot.lot)
             item, lot = held_item, self.ledger.lot_of(held_item)
-        if lot is None:
+        if held_item < 0 or lot is None:  # empty pads, or pressing on each other
             _, _, left, right = st.drive.gripper.pad_forces(d)
-            bodies = list(st.scene.item_body)
             touched = sorted(bodies.index(b) if b in bodies else -1 for b in left | right)
             log.add(d.time, "grasp_failed", lot=None if lot is None else lot.lot,
                     reason=out.reason or "nothing held", touched=touched,
@@ -373,15 +377,30 @@ class ConveyorRun:
         self.log.close()
         summary = _summary(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
                            self.speed)  # fmt: skip
-        return RunResult(summary, self.log.events, self.ledger.rows())
+        m, d = self.st.scene.model, self.d
+        bins = []
+        for b in self.ledger.sorting_bins:
+            body = m.body(b.body).id
+            R = d.xmat[body].reshape(3, 3)
+            yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+            bins.append(
+                {
+                    "name": b.name,
+                    "p_W": d.xpos[body].round(4).tolist(),
+                    "size": list(b.size),
+                    "yaw": yaw,
+                }
+            )
+        return RunResult(summary, self.log.events, self.ledger.rows(), bins)
 
 
 def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,
-        progress=None, recorder=None) -> RunResult:  # fmt: skip
+        progress=None, video=None) -> RunResult:  # fmt: skip
+    """One episode; `video` (a `Video`) records it; `progress(seconds)` as simulated time goes."""
     wall0 = time.perf_counter()
     r = ConveyorRun(cfg, model, out_dir, progress)
-    if recorder is not None:
-        r.st.watchers.append(lambda: recorder.step(r.st))
+    if video is not None:
+        r.st.watchers.append(lambda: video.step(r.st))
     end = r.t0 + 60.0 * cfg.minutes
     now = r.estimate_belt_speed()
     while True:
@@ -423,8 +442,26 @@ def _summary(cfg: RunConfig, ledger: Ledger, stats: dict, sim_s: float, wall_s: 
         "grasps_per_hour": rate_per_hour(stats["grasps_succeeded"], sim_s),
         "tosses_per_hour": rate_per_hour(stats["released"], sim_s),
         "sorted_per_hour": rate_per_hour(c["sorted"], sim_s),
+        "landed_in_target": in_target,
         "toss_accuracy": fraction(in_target, len(released)),
         "sort_accuracy": fraction(c["sorted"], landed),
         "purity_by_bin": ledger.purity_by_bin(),
         "idle_seconds": round(stats["idle_s"], 2),
     }
+
+
+def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
+    """summary.json, lots.jsonl (each item's fate), the two plots, and the MP4 if recorded;
+    events.jsonl was written as the run went."""
+    from .run_plots import plot_landings, plot_throughput
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [out_dir / "summary.json", out_dir / "lots.jsonl"]
+    files[0].write_text(json.dumps(result.summary, indent=1) + "\n")
+    files[1].write_text("".join(json.dumps(row) + "\n" for row in result.lots))
+    files.append(plot_throughput(result.events, result.summary["sim_seconds"],
+                                 out_dir / "throughput.png"))  # fmt: skip
+    files.append(plot_landings(result.lots, result.bins, out_dir / "landings.png"))
+    if video is not None and video.frames:
+        files.append(video.write(out_dir / "run.mp4"))
+    return files

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import mujoco
 import numpy as np
 
 from wastesort.motion.cartesian import line_in_joint_space, plan_line
@@ -17,29 +16,27 @@ from wastesort.motion.control import cartesian_impedance
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.motion.wholebody import ARM_PRIORITY, BASE_PRIORITY, WholeBodyController
 
-SPEED_FRACTION = 0.64  # the conveyor paper's balance of speed and stability
+from .pick import SPEED_FRACTION
+from .video import Video
 
 
 class Recorder:
     """Steps a station and keeps a frame of `camera` every 1/fps seconds of simulated time."""
 
     def __init__(self, station, camera: str = "overview", fps: int = 25, size=(640, 480)):
-        self.station, self.fps = station, fps
-        self.renderer = mujoco.Renderer(station.scene.model, height=size[1], width=size[0])
-        self.camera = camera
-        self.frames: list[np.ndarray] = []
-        self._next = 0.0
+        self.station = station
+        self.video = Video((camera,), fps, size)
+
+    @property
+    def frames(self) -> list[np.ndarray]:
+        return self.video.frames
 
     def run(self, seconds: float, before_step: Callable[[], None] | None = None) -> None:
-        d = self.station.scene.data
         for _ in range(round(seconds / self.station.scene.model.opt.timestep)):
             if before_step is not None:
                 before_step()
             self.station.step()
-            if d.time >= self._next:
-                self.renderer.update_scene(d, self.camera)
-                self.frames.append(self.renderer.render().copy())
-                self._next += 1.0 / self.fps
+            self.video.step(self.station)
 
 
 def _follow(rec: Recorder, plan, settle: float = 0.3) -> None:

@@ -1,5 +1,5 @@
-"""A video of a run: the overhead and a side camera side by side, at a fixed simulated frame
-rate, written as MP4 (`imageio[ffmpeg]`)."""
+"""Video of a station: frames of one or more cameras side by side, taken at a fixed rate of
+simulated time, written as MP4 (`imageio[ffmpeg]`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 
-class Recorder:
+class Video:
     def __init__(self, cameras=("overhead", "side"), fps: float = 15.0, size=(320, 240)):
         self.cameras, self.fps, self.size = cameras, fps, size
         self.frames: list[np.ndarray] = []
@@ -21,7 +21,7 @@ class Recorder:
         sc = station.scene
         if sc.data.time < self._next_t:
             return
-        self._next_t = sc.data.time + 1.0 / self.fps
+        self._next_t += 1.0 / self.fps
         if not self._renderers:
             w, h = self.size
             self._renderers = [mujoco.Renderer(sc.model, height=h, width=w) for _ in self.cameras]
@@ -35,7 +35,7 @@ class Recorder:
         import imageio.v3 as iio
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        iio.imwrite(path, np.stack(self.frames), fps=self.fps, codec="libx264")
+        iio.imwrite(path, np.stack(self.frames), fps=self.fps, codec="libx264", macro_block_size=1)
         return path
 
     def close(self) -> None:

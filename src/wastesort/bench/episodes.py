@@ -1,0 +1,123 @@
+"""Episodes of the main job in a pool of processes: `wastesort bench run`.
+
+Each episode is one `wastesort run` with its own seed (the bench's seed plus its index) and
+placement; its summary is appended to the results file as it finishes, so an interrupted bench
+resumes where it stopped when rerun with the same arguments. The aggregate gives each measure's
+mean over episodes with a 95 % interval (Student's t), per placement, and the toss/place ratio
+of items sorted per hour.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from wastesort.errors import ConfigError
+from wastesort.stations.conveyor_run import PLACEMENTS, RunConfig, run
+
+from .grasp import _in_pool, wilson95
+
+MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accuracy",
+            "sort_accuracy", "wall_seconds")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EpisodeBench:
+    episodes: int = 4
+    seed: int = 7000
+    placements: tuple[str, ...] = ("toss", "place")
+    run: RunConfig = RunConfig()
+
+    def validate(self) -> None:
+        if self.episodes < 1:
+            raise ConfigError("episodes", f"must be >= 1, got {self.episodes}")
+        for p in self.placements:
+            if p not in PLACEMENTS:
+                raise ConfigError("placement", f"unknown {p!r}; known: {', '.join(PLACEMENTS)}")
+        self.run.validate()
+
+
+def _key(row: dict) -> tuple:
+    return row["episode"], row["placement"]
+
+
+def _one(cfg: RunConfig, episode: int, model: Path | None) -> dict:
+    return {"episode": episode} | run(cfg, model).summary
+
+
+def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
+    """Rows already in `out` from a bench with these settings (others are left alone)."""
+    if not out.is_file():
+        return []
+    rows = []
+    for n, line in enumerate(out.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            raise ConfigError("out", f"{out}: line {n} is not JSON") from None
+        if row.get("bench_seed") == bench.seed and row.get("minutes") == bench.run.minutes:
+            rows.append(row)
+    return rows
+
+
+def run_episodes(
+    bench: EpisodeBench, out: Path, model: Path | None, workers: int = 1, progress=None
+) -> dict:
+    bench.validate()
+    rows = done_rows(out, bench)
+    have = {_key(r) for r in rows}
+    jobs = [
+        (replace(bench.run, placement=p, seed=bench.seed + i), i, model)
+        for i in range(bench.episodes)
+        for p in bench.placements
+        if (i, p) not in have
+    ]
+    if progress:
+        progress(len(have))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("a") as f:
+        for row in _in_pool(_one, jobs, workers):
+            row |= {"bench_seed": bench.seed, "minutes": bench.run.minutes}
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            rows.append(row)
+            if progress:
+                progress(1)
+    return aggregate([r for r in rows if r["episode"] < bench.episodes], bench)
+
+
+def mean_ci95(values: list[float]) -> dict:
+    x = np.array([v for v in values if v is not None], float)
+    if len(x) == 0:
+        return {"mean": None, "ci95": None, "n": 0}
+    m = float(x.mean())
+    if len(x) < 2:
+        return {"mean": round(m, 4), "ci95": None, "n": 1}
+    half = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x)))
+    return {"mean": round(m, 4), "ci95": [round(m - half, 4), round(m + half, 4)], "n": len(x)}
+
+
+def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
+    out: dict = {"episodes": bench.episodes, "seed": bench.seed, "minutes": bench.run.minutes,
+                 "masks": bench.run.masks, "belt_speed": bench.run.belt_speed,
+                 "feed_rate": bench.run.feed_rate}  # fmt: skip
+    for p in bench.placements:
+        mine = [r for r in rows if r["placement"] == p]
+        out[p] = {k: mean_ci95([r[k] for r in mine]) for k in MEASURES}
+        for k in ("released", "landed_in_target", "landed_correct", "landed_wrong", "missed_bins",
+                  "dropped", "passed", "grasps_attempted", "grasps_succeeded"):  # fmt: skip
+            out[p][k] = int(sum(r[k] for r in mine))
+        # Pooled over episodes, with the Wilson interval: accuracy is a rate over items.
+        hit, n = out[p]["landed_in_target"], out[p]["released"]
+        out[p]["toss_accuracy_pooled"] = round(hit / n, 4) if n else None
+        out[p]["toss_accuracy_pooled_ci95"] = list(wilson95(hit, n))
+    if "toss" in out and "place" in out:
+        t, pl = out["toss"]["sorted_per_hour"]["mean"], out["place"]["sorted_per_hour"]["mean"]
+        out["toss_over_place"] = round(t / pl, 3) if t is not None and pl else None
+    return out

@@ -1,0 +1,62 @@
+"""A run's figures: items sorted and released over simulated time, and where released items came
+to rest around the bins, coloured by the bin each was aimed at."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_throughput(events: list[dict], sim_seconds: float, out: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, label in (("released", "released"), ("sorted", "in the right bin")):
+        t = sorted(e["t"] for e in events if e["event"] == name)
+        ax.step([0.0, *t, sim_seconds], [0, *range(1, len(t) + 1), len(t)], where="post",
+                label=f"{label}: {3600 * len(t) / max(sim_seconds, 1e-9):.0f}/h")  # fmt: skip
+    ax.set_xlabel("simulated time (s)")
+    ax.set_ylabel("items")
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_landings(lots: list[dict], bins: list[dict], out: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    colour = {b["name"]: f"C{k}" for k, b in enumerate(bins)}
+    for b in bins:
+        c, s, yaw = np.asarray(b["p_W"]), np.asarray(b["size"][:2]) / 2, b["yaw"]
+        R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * s
+        xy = corners @ R.T + c[:2]
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=colour[b["name"]], lw=1.5)
+        ax.text(c[0], c[1] - s.max() - 0.05, b["name"], ha="center", fontsize=8)
+    for lot in lots:
+        if lot.get("p_rest_W") and lot.get("target") in colour:
+            p = lot["p_rest_W"]
+            ok = lot["landed_in"] == lot["target"]
+            ax.plot(p[0], p[1], "o" if ok else "x", color=colour[lot["target"]], ms=4)
+    ax.plot([0], [0], "k+", ms=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("where released items came to rest (x: outside the bin aimed at)", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,101 @@
+"""The main job, `wastesort run`, end to end in real MuJoCo: a short stretch of belt sorting with
+the simulator's masks (the detector's own quality is measured apart; see MODEL_CARD.md)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wastesort.perceive.tracking import Track
+from wastesort.stations.conveyor_run import RunConfig, Seen, follow_tracks, run
+
+KEYS = ("station placement seed sim_seconds wall_seconds items_seen grasps_attempted "
+        "grasps_succeeded released landed_correct landed_wrong missed_bins dropped "
+        "grasps_per_hour tosses_per_hour sorted_per_hour toss_accuracy sort_accuracy "
+        "purity_by_bin").split()  # fmt: skip
+
+
+def wastesort(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "wastesort.cli", *args], capture_output=True,
+                          text=True, cwd=cwd)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def toss_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    p = wastesort("run", "--minutes", "0.4", "--masks", "truth", "--seed", "3", "--out", str(out),
+                  "--json")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout), out
+
+
+def test_the_run_sorts_items_off_the_moving_belt_and_its_books_add_up(toss_run):
+    s, out = toss_run
+    assert all(k in s for k in KEYS)
+    assert s["sim_seconds"] >= 24.0
+    assert s["grasps_succeeded"] >= 2  # it does pick items that ride the belt
+    assert s["landed_correct"] >= 1  # and some land in the right bin
+    assert s["grasps_succeeded"] <= s["grasps_attempted"]
+    assert s["released"] + s["dropped"] <= s["grasps_succeeded"]
+    assert s["landed_correct"] + s["landed_wrong"] + s["missed_bins"] <= s["released"]
+    assert s["sorted_per_hour"] == pytest.approx(3600 * s["landed_correct"] / s["sim_seconds"], 0.01)
+    assert abs(s["belt_speed_estimate"] - 0.2) < 0.02  # two looks a second apart, then refined
+    lots = [json.loads(line) for line in (out / "lots.jsonl").read_text().splitlines()]
+    for lot in lots:
+        if lot["fate"] == "sorted":
+            assert lot["landed_in"] == f"bin_{lot['bin']}"
+        if lot["fate"] == "wrong_bin":
+            assert lot["landed_in"] != f"bin_{lot['bin']}"
+
+
+def test_the_run_writes_its_events_plots_and_summary(toss_run):
+    s, out = toss_run
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    kinds = {e["event"] for e in events}
+    assert {"belt_speed", "reach", "grasped", "released"} <= kinds
+    assert [e["t"] for e in events if e["event"] == "reach"] == sorted(
+        e["t"] for e in events if e["event"] == "reach"
+    )
+    assert json.loads((out / "summary.json").read_text())["released"] == s["released"]
+    for name in ("throughput.png", "landings.png"):
+        assert (out / name).stat().st_size > 5000
+
+
+def test_a_run_is_the_same_for_the_same_seed():
+    cfg = RunConfig(minutes=0.15, masks="truth", seed=11, placement="place")
+    a, b = run(cfg).summary, run(cfg).summary
+    a.pop("wall_seconds"), b.pop("wall_seconds")
+    assert a == b
+    assert a["grasps_attempted"] >= 1
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["--placement", "fling"], "placement"),
+        (["--station", "pedestals"], "station"),
+        (["--belt-speed", "3"], "belt_speed"),
+        (["--model", "no_such.onnx"], "no_such.onnx"),
+        (["--schedule", "random"], "schedule"),
+    ],
+)
+def test_bad_run_settings_get_one_line_naming_the_field(args, field):
+    p = wastesort("run", "--minutes", "0.1", *args)
+    assert p.returncode == 2
+    assert field in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_tracks_take_their_own_velocity_from_the_previous_look():
+    v = np.array([0.2, 0.0, 0.0])
+    p0 = np.array([[-0.5, 0.4, 0.8], [-0.2, 0.55, 0.8]])
+    rolling = np.array([0.16, 0.01, 0.0])  # a can that rolls back against the belt
+    p1 = np.array([p0[0] + v, p0[1] + rolling, [-1.2, 0.3, 0.8]])  # the third is new
+    prev = Seen([Track(p, 0.0) for p in p0], [None, None], [0, 1], 0.0)
+    now = Seen([Track(p, 1.0) for p in p1], [None] * 3, [0, 1, 2], 1.0)
+    along = follow_tracks(prev, now, 0.2)
+    assert sorted(along) == pytest.approx([0.16, 0.2])
+    assert np.allclose(now.tracks[0].v_W, v)
+    assert np.allclose(now.tracks[1].v_W, rolling)
+    assert now.tracks[2].v_W is None  # no earlier sighting: it rides at the belt's speed
