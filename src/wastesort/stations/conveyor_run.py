@@ -69,6 +69,7 @@ class RunConfig:
     close_s: float = 0.3  # dwell over the item while the fingers close on it
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
     tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
+    toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     vlm: VlmSettings = field(default_factory=VlmSettings)
 
     def validate(self) -> None:
@@ -340,11 +341,13 @@ class ConveyorRun:
             plans = at_ratio(self.tosses[bin_name], target, self.limits, self.noise,
                              self.residual.ratio(kind))  # fmt: skip
             res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
-                             watch_s=0.0, speed_fraction=cfg.speed_fraction)  # fmt: skip
+                             watch_s=0.0, speed_fraction=cfg.speed_fraction,
+                             nearest_within=cfg.toss_slack)  # fmt: skip
             if used is None:  # a kind that flies short may need other lines: search once for it
                 plans = tosses_for(st, target, self.residual.ratio(kind))
                 res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
-                                 watch_s=0.0, speed_fraction=cfg.speed_fraction)  # fmt: skip
+                                 watch_s=0.0, speed_fraction=cfg.speed_fraction,
+                             nearest_within=cfg.toss_slack)  # fmt: skip
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":

@@ -74,6 +74,11 @@ def toss_starts(station, target: BinTarget, grid: TossGrid) -> list[np.ndarray]:
     ]
 
 
+def _likelier(p: TossPlan) -> tuple[float, float]:
+    """Sort key: the likelier hit first; of equal ones, the slower throw."""
+    return (-round(p.hit_probability, 3), p.speed)
+
+
 def plan_bin_tosses(
     station,
     target: BinTarget,
@@ -94,7 +99,7 @@ def plan_bin_tosses(
             plan = plan_release(p_S, target, float(theta), limits, noise, flight_ratio)
             if plan is not None:
                 plans.append(plan)
-    plans.sort(key=lambda p: (-round(p.hit_probability, 3), p.speed))
+    plans.sort(key=_likelier)
     feasible = []
     for p in plans:
         if can_follow(station, p, limits, closing_in_tcp):
@@ -127,7 +132,7 @@ def at_ratio(
     speed: cheap, where a fresh search per ratio costs seconds; `toss` checks each still fits
     the joint limits before it runs one."""
     out = [plan_release(p.p_start_W, target, p.theta, limits, noise, ratio) for p in plans]
-    return [p for p in out if p is not None]
+    return sorted((p for p in out if p is not None), key=_likelier)
 
 
 def can_follow(station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0)) -> bool:
@@ -170,26 +175,37 @@ def toss(
     limits: TossLimits = TossLimits(),
     watch_s: float = 2.0,
     speed_fraction: float = SPEED_FRACTION,
+    nearest_within: float | None = None,
 ) -> tuple[TossOutcome, TossPlan | None]:
     """Run the first of `plans` the arm can follow within its joint limits, with `item` in the
     hand; `rim_z` is the height at which the landing point is taken (the target bin's rim).
-    With `watch_s` = 0 it returns as the line ends, the item still in the air."""
+    With `nearest_within`, of the plans whose chance of a hit is within that of the best one
+    the arm can follow, the one whose start the arm reaches soonest from where it is: the toss
+    starts from where the grasp ended, not from a fixed pose. With `watch_s` = 0 it returns as
+    the line ends, the item still in the air."""
     drive, sc = station.drive, station.scene
     d = sc.data
     q0 = drive.state.q(d)
-    reason = "no toss planned"
+    reason, chosen, best_p = "no toss planned", None, None
     for plan in plans:
+        if best_p is not None and (
+            nearest_within is None or plan.hit_probability < best_p - nearest_within
+        ):
+            break
         swing = _swing(drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
         if isinstance(swing, str):
             reason = swing
             continue
-        start, line, t_open = swing
-        move = plan_joint_move(q0, start, drive.servo.limits, speed_fraction)
-        if move.ok:
-            break
-        reason = move.reason
-    else:
+        move = plan_joint_move(q0, swing[0], drive.servo.limits, speed_fraction)
+        if not move.ok:
+            reason = move.reason
+            continue
+        best_p = plan.hit_probability if best_p is None else best_p
+        if chosen is None or move.trajectory.duration < chosen[0].trajectory.duration:
+            chosen = (move, swing, plan)
+    if chosen is None:
         return TossOutcome(False, reason), None
+    move, (start, line, t_open), plan = chosen
     follow(station, move, settle_s=0.05)
     drive.servo.follow(line, d.time)
     steps = lambda s: range(round(s / sc.model.opt.timestep))  # noqa: E731
