@@ -27,7 +27,7 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
-	$(BIN)/wastesort render --station conveyor --seed 0 --out out/render
+	$(BIN)/wastesort run --station conveyor --seed 0 --out out/run
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests

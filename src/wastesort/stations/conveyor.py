@@ -75,12 +75,13 @@ class ConveyorStation:
         bins = [add_floor_bin(spec, f"bin_{b.bin}", b) for b in layout.bins]
         # Catch bin under the downstream end: what the arm lets pass lands here.
         x_end = layout.belt_length / 2
+        # Long enough that items leaving the belt at its top speed land inside, not beyond.
         catch = add_bin(
             spec.worldbody,
             "bin_passed",
             Bin.RESIDUAL,
-            (x_end + 0.3, y_belt, 0.0),
-            (0.5, layout.belt_width + 0.2, 0.4),
+            (x_end + 0.5, y_belt, 0.0),
+            (0.9, layout.belt_width + 0.2, 0.4),
         )
         bins.append(catch)
 

@@ -25,6 +25,7 @@ from wastesort.errors import ConfigError
 from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import plan
+from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, majority_item
 from wastesort.perceive.detector import Detector
 from wastesort.perceive.oracle import GroundTruthMasks
@@ -38,7 +39,7 @@ from wastesort.world.config_file import station_layout
 
 from .calibration import support_plane
 from .ledger import EventLog, Ledger, fraction, rate_per_hour
-from .pick import ToolMoves, pick_moving
+from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
 from .schedule import SCHEDULES, choose
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
@@ -195,6 +196,13 @@ class ConveyorRun:
             if cfg.placement == "toss"
             else {}
         )
+        # Tool down 0.3 m over the belt's near edge, upstream of the middle, arm clear of it.
+        X = np.eye(4)
+        X[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        X[:3, 3] = [-0.25, st.belt.y_center - st.belt.width / 2 - 0.05, st.belt.top_z + 0.3]
+        ready = np.asarray(layout.arm_ready, float)
+        ik = solve_in_branch(st.drive, X, ready, ready)
+        self.q_watch = None if ik is None else ik.q
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "looks": 0}  # fmt: skip
         self.tries: dict[int, int] = {}  # grasps per lot
@@ -271,6 +279,17 @@ class ConveyorRun:
                 grasps.append(g.best)
         return usable, grasps
 
+    def stand_aside(self) -> None:
+        """To the watch pose, beside the belt: an arm left over the belt after a missed grasp
+        hides the items under it from the overhead camera, look after look."""
+        drive, d = self.st.drive, self.d
+        q = drive.state.q(d)
+        if self.q_watch is None or np.abs(q - self.q_watch).max() < 0.05:
+            return
+        move = plan_joint_move(q, self.q_watch, drive.servo.limits, self.cfg.speed_fraction)
+        if move.ok:
+            follow(self.st, move, settle_s=0.0)
+
     def step(self, now: Seen) -> Seen:
         """Act on a look: pick and release one item, or idle a moment; then look again."""
         cfg, st = self.cfg, self.st
@@ -282,6 +301,7 @@ class ConveyorRun:
                         cfg.schedule, cfg.speed_fraction) if tracks else None  # fmt: skip
         if choice is None:
             self.log.add(self.d.time, "idle", tracks=len(tracks))
+            self.stand_aside()
             st.run(0.25)
             self.stats["idle_s"] += 0.25
         else:
@@ -330,6 +350,7 @@ class ConveyorRun:
                     reason=out.reason or "nothing held", touched=touched,
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
             st.drive.gripper.open(d)
+            self.stand_aside()
             return
         stats["grasps_succeeded"] += 1
         bin_name, kind = track.label, now.objects[k].kind

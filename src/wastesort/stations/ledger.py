@@ -9,7 +9,10 @@ of it reaches the robot's decisions. Fates, final for a lot:
 - `dropped`: lost from the pads between the grasp and the release, and off the belt;
 - `passed`: carried off the belt's end into the catch bin, never released by the arm;
 - `residual`: the same, for an item the station has no sorting bin for (glass, say): the end of
-  the line is where it belongs.
+  the line is where it belongs;
+- `off_belt`: pushed or rolled off the belt's side without a grasp (an arm that misses can knock
+  an item off).
+Lots at rest off the belt go back to the feeder's pool, so a long run does not run dry.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual")
+FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual", "off_belt")
 REST_SPEED = 0.03  # m/s: slower than this, an item has come to rest
 FLIGHT_MOST_S = 6.0  # an item released this long ago and still not at rest in a bin: missed
 
@@ -70,7 +73,7 @@ class Ledger:
         self.lots: list[Lot] = []
         self.current: dict[int, Lot] = {}  # item id → its lot now in play
         self.loose: list[Lot] = []  # released or dropped, not yet at rest
-        self._fed = self._passed = 0
+        self._fed = self._passed = self._sweeps = 0
         self.sorting_bins = [b for b in station.scene.bins if b is not station.catch_bin]
         self.bin_names = {b.bin.value for b in self.sorting_bins}
         self.sync()
@@ -87,14 +90,14 @@ class Ledger:
         for t, item in st.passed[self._passed :]:
             lot = self.current.get(item)
             if lot is not None and lot.fate is None:
-                if lot.t_release is not None:
-                    fate = "missed"
-                elif lot.bin in self.bin_names:
-                    fate = "passed"
-                else:
-                    fate = "residual"
-                self._final(lot, fate, t)
+                self._final(lot, self._end_fate(lot), t)
         self._passed = len(st.passed)
+
+    def _end_fate(self, lot: Lot) -> str:
+        """The fate of a lot that reached the end of the line."""
+        if lot.t_release is not None:
+            return "missed"
+        return "passed" if lot.bin in self.bin_names else "residual"
 
     def lot_of(self, item: int) -> Lot | None:
         lot = self.current.get(item)
@@ -117,6 +120,17 @@ class Ledger:
         """Settle the fates of loose items that have come to rest (call every few steps)."""
         sc, st = self.st.scene, self.st
         m, d = sc.model, sc.data
+        self._sweeps += 1
+        if self._sweeps % 20 == 0:  # once a second: the floor beside the belt
+            for lot in list(self.current.values()):
+                if lot.fate is None and lot not in self.loose:
+                    p = sc.p_W(lot.item)
+                    if p[2] < st.belt.top_z - 0.15 and sc.item_speed(lot.item) < REST_SPEED:
+                        self._final(
+                            lot,
+                            self._end_fate(lot) if p[0] > st.belt.length / 2 else "off_belt",
+                            d.time,
+                        )
         for lot in list(self.loose):
             if lot.fate is not None:
                 self.loose.remove(lot)
