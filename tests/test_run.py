@@ -99,3 +99,24 @@ def test_tracks_take_their_own_velocity_from_the_previous_look():
     assert np.allclose(now.tracks[0].v_W, v)
     assert np.allclose(now.tracks[1].v_W, rolling)
     assert now.tracks[2].v_W is None  # no earlier sighting: it rides at the belt's speed
+
+
+def test_bench_run_resumes_without_redoing_episodes(tmp_path):
+    out = tmp_path / "episodes.jsonl"
+    args = ["bench", "run", "--episodes", "1", "--minutes", "0.1", "--placement", "place",
+            "--masks", "truth", "--out", str(out), "--json"]  # fmt: skip
+    first = wastesort(*args)
+    assert first.returncode == 0, first.stderr
+    rows = out.read_text().splitlines()
+    assert len(rows) == 1
+    again = wastesort(*args)
+    assert again.returncode == 0, again.stderr
+    assert out.read_text().splitlines() == rows  # nothing run twice
+    a, b = json.loads(first.stdout), json.loads(again.stdout)
+    assert a["place"] == b["place"]
+    assert a["place"]["grasps_attempted"] == json.loads(rows[0])["grasps_attempted"]
+
+
+def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():
+    p = wastesort("bench", "offsets", "--speed", "0.0", "--minutes", "0.1")
+    assert p.returncode == 2 and "speed" in p.stderr

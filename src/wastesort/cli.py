@@ -644,6 +644,26 @@ def bench_run(
     report(result, as_json, f"conveyor episodes ({episodes} × {', '.join(placement)})")
 
 
+@bench_app.command("offsets")
+@user_errors
+def bench_offsets(
+    speed: list[float] = typer.Option([0.1, 0.15, 0.2, 0.25, 0.3], help="Belt speeds, m/s."),
+    minutes: float = typer.Option(1.0, help="Simulated minutes per speed."),
+    seed: int = typer.Option(8000),
+    workers: int = typer.Option(1, help="Processes."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """The paper's fitted grasp offset against belt speed vs the intercept, on the same picks."""
+    from wastesort.bench.episodes import offset_study
+
+    for v in speed:
+        if not 0 < v <= 0.6:
+            raise ConfigError("speed", f"must be in (0, 0.6] m/s, got {v}")
+    result = with_bar("belt speeds", len(speed),
+                      lambda a: offset_study(tuple(speed), minutes, seed, workers, a))  # fmt: skip
+    report(result, as_json, "grasp offset: fitted (the paper's) vs intercept")
+
+
 @bench_app.command("sim")
 @user_errors
 def bench_sim(

@@ -10,13 +10,14 @@ of items sorted per hour.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
 from wastesort.errors import ConfigError
+from wastesort.perceive.tracking import fit_offset
 from wastesort.stations.conveyor_run import PLACEMENTS, RunConfig, run
 
 from .grasp import _in_pool, wilson95
@@ -45,12 +46,22 @@ def _key(row: dict) -> tuple:
     return row["episode"], row["placement"]
 
 
+def settings(bench: EpisodeBench) -> dict:
+    """What makes two benches' episodes the same, as it is written in each row (the VLM's
+    settings left out: the bench runs without one)."""
+    cfg = asdict(bench.run)
+    for k in ("placement", "seed", "vlm"):
+        cfg.pop(k)
+    return json.loads(json.dumps(cfg | {"bench_seed": bench.seed}))
+
+
 def _one(cfg: RunConfig, episode: int, model: Path | None) -> dict:
     return {"episode": episode} | run(cfg, model).summary
 
 
 def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
-    """Rows already in `out` from a bench with these settings (others are left alone)."""
+    """Rows already in `out` from a bench with these settings (rows of other settings stay in
+    the file and out of this bench's figures)."""
     if not out.is_file():
         return []
     rows = []
@@ -61,7 +72,7 @@ def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
             row = json.loads(line)
         except json.JSONDecodeError:
             raise ConfigError("out", f"{out}: line {n} is not JSON") from None
-        if row.get("bench_seed") == bench.seed and row.get("minutes") == bench.run.minutes:
+        if row.get("settings") == settings(bench):
             rows.append(row)
     return rows
 
@@ -83,7 +94,7 @@ def run_episodes(
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as f:
         for row in _in_pool(_one, jobs, workers):
-            row |= {"bench_seed": bench.seed, "minutes": bench.run.minutes}
+            row["settings"] = settings(bench)
             f.write(json.dumps(row) + "\n")
             f.flush()
             rows.append(row)
@@ -121,3 +132,52 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         t, pl = out["toss"]["sorted_per_hour"]["mean"], out["place"]["sorted_per_hour"]["mean"]
         out["toss_over_place"] = round(t / pl, 3) if t is not None and pl else None
     return out
+
+
+def _aims(cfg: RunConfig) -> list[dict]:
+    return [e for e in run(cfg).events if e["event"] == "aim"]
+
+
+def offset_study(
+    speeds: tuple[float, ...], minutes: float, seed: int, workers: int = 1, progress=None
+) -> dict:
+    """The paper's grasp offset against the intercept. One episode per belt speed (the
+    simulator's masks); at every close command the item's true along-belt move since it was
+    seen is the offset a fixed-offset method would have had to apply. `fit_offset` fits the
+    paper's polynomial in belt speed to those (in sample, which flatters it); its residual is how
+    far that method would aim off, against the intercept's own aim error on the same picks."""
+    if not speeds:
+        raise ConfigError("speeds", "give at least one belt speed")
+    jobs = [(RunConfig(belt_speed=v, minutes=minutes, masks="truth", seed=seed + k),)
+            for k, v in enumerate(speeds)]  # fmt: skip
+    aims = []
+    for rows in _in_pool(_aims, jobs, workers):
+        aims += rows
+        if progress:
+            progress(1)
+    aims = [a for a in aims if a["belt_speed"] > 0]
+    if len(aims) < 5:
+        raise ConfigError("minutes", f"only {len(aims)} grasps to fit on; run longer")
+    v = np.array([a["belt_speed"] for a in aims])
+    off = np.array([a["needed_offset_m"] for a in aims])
+    err = np.abs([a["aim_error_m"] for a in aims])
+    try:
+        fit = fit_offset(v, off)
+        resid = np.abs(off - np.array([fit(x) for x in v]))
+        fitted = {"degree": fit.degree, "coefficients": [round(c, 5) for c in fit.coefficients],
+                  "adjusted_r2": round(fit.adjusted_r2, 4)}  # fmt: skip
+    except ValueError as e:  # too few distinct points for a cubic and a quadratic
+        raise ConfigError("speeds", str(e)) from None
+    return {
+        "speeds": list(speeds),
+        "grasps": len(aims),
+        "offset_fit": fitted,
+        "offset_aim_error_m_median": round(float(np.median(resid)), 4),
+        "offset_aim_error_m_p95": round(float(np.percentile(resid, 95)), 4),
+        "intercept_aim_error_m_median": round(float(np.median(err)), 4),
+        "intercept_aim_error_m_p95": round(float(np.percentile(err, 95)), 4),
+        "lead_s_range": [
+            round(float(min(a["lead_s"] for a in aims)), 2),
+            round(float(max(a["lead_s"] for a in aims)), 2),
+        ],  # fmt: skip
+    }

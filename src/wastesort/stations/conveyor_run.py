@@ -113,6 +113,12 @@ class Seen:
     t: float
 
 
+@dataclass
+class _Aim:
+    row: dict | None = None
+    watch: object = None
+
+
 class Eyes:
     """The overhead camera and the perception step on its frames."""
 
@@ -290,6 +296,28 @@ class ConveyorRun:
         if move.ok:
             follow(self.st, move, settle_s=0.0)
 
+    def _watch_the_close(self, item: int, track: Track, e: np.ndarray) -> _Aim:
+        """Where the item really is as the close command goes out, against where the robot
+        predicted it (ground truth, for the log): the intercept's aim error, and the offset from
+        where the item was seen that a fixed-offset method (the paper's) would have had to guess."""
+        aim = _Aim()
+        g, sc = self.st.drive.gripper, self.st.scene
+
+        def watch():
+            if aim.row or not g.closing or item < 0:
+                return
+            t, p = float(sc.data.time), sc.p_W(item)
+            aim.row = {
+                "belt_speed": round(self.speed, 4),
+                "lead_s": round(t - track.t_seen, 3),
+                "needed_offset_m": round(float((p - track.p_W) @ e), 4),
+                "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
+            }
+
+        aim.watch = watch
+        self.st.watchers.append(watch)
+        return aim
+
     def step(self, now: Seen) -> Seen:
         """Act on a look: pick and release one item, or idle a moment; then look again."""
         cfg, st = self.cfg, self.st
@@ -332,9 +360,13 @@ class ConveyorRun:
         if lot is not None:
             self.tries[lot.lot] = self.tries.get(lot.lot, 0) + 1
             lot.grasps += 1
+        aim = self._watch_the_close(item, track, e)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
                           close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
                           preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool)  # fmt: skip
+        st.watchers.remove(aim.watch)
+        if aim.row:
+            log.add(d.time, "aim", lot=None if lot is None else lot.lot, **aim.row)
         # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
         # the books follow what it really holds.
         body = st.drive.gripper.held_body(d)
