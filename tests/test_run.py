@@ -11,10 +11,7 @@ import pytest
 from wastesort.perceive.tracking import Track
 from wastesort.stations.conveyor_run import RunConfig, Seen, follow_tracks, run
 
-KEYS = ("station placement seed sim_seconds wall_seconds items_seen grasps_attempted "
-        "grasps_succeeded released landed_correct landed_wrong missed_bins dropped "
-        "grasps_per_hour tosses_per_hour sorted_per_hour toss_accuracy sort_accuracy "
-        "purity_by_bin").split()  # fmt: skip
+KEYS = ["station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen", "grasps_attempted", "grasps_succeeded", "released", "landed_correct", "landed_wrong", "missed_bins", "dropped", "grasps_per_hour", "tosses_per_hour", "sorted_per_hour", "toss_accuracy", "sort_accuracy", "purity_by_bin"]  # fmt: skip
 
 
 def wastesort(*args, cwd=None):
@@ -120,3 +117,14 @@ def test_bench_run_resumes_without_redoing_episodes(tmp_path):
 def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():
     p = wastesort("bench", "offsets", "--speed", "0.0", "--minutes", "0.1")
     assert p.returncode == 2 and "speed" in p.stderr
+
+
+def test_cycle_times_are_read_from_the_event_log():
+    from wastesort.stations.conveyor_run import cycle_times
+
+    events = [{"t": 1.0, "event": "reach"}, {"t": 1.5, "event": "aim"},
+              {"t": 3.0, "event": "grasped"}, {"t": 4.5, "event": "released"},
+              {"t": 5.0, "event": "reach"}, {"t": 6.0, "event": "grasp_failed"},
+              {"t": 7.0, "event": "reach"}, {"t": 9.0, "event": "grasped"},
+              {"t": 9.5, "event": "dropped"}]  # fmt: skip
+    assert cycle_times(events) == {"pick_s_median": 2.0, "release_s_median": 1.5}

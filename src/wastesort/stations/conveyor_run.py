@@ -432,7 +432,7 @@ class ConveyorRun:
         self.eyes.close()
         self.log.close()
         summary = _summary(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
-                           self.speed)  # fmt: skip
+                           self.speed) | cycle_times(self.log.events)  # fmt: skip
         m, d = self.st.scene.model, self.d
         bins = []
         for b in self.ledger.sorting_bins:
@@ -465,6 +465,27 @@ def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,
             break
         now = r.step(now)
     return r.finish(time.perf_counter() - wall0)
+
+
+def cycle_times(events: list[dict]) -> dict:
+    """Median seconds of a pick (reach → held or missed) and of a release (held → released,
+    the toss or the place), from the event log."""
+
+    def after(i: int, names: tuple[str, ...]):
+        return next((e for e in events[i + 1 :] if e["event"] in names), None)
+
+    pick, release = [], []
+    for i, e in enumerate(events):
+        if e["event"] == "reach":
+            end = after(i, ("grasped", "grasp_failed"))
+            if end:
+                pick.append(end["t"] - e["t"])
+        elif e["event"] == "grasped":
+            end = after(i, ("released", "dropped"))
+            if end and end["event"] == "released":
+                release.append(end["t"] - e["t"])
+    med = lambda x: round(float(np.median(x)), 3) if x else None  # noqa: E731
+    return {"pick_s_median": med(pick), "release_s_median": med(release)}
 
 
 def _summary(cfg: RunConfig, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
