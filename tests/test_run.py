@@ -11,7 +11,12 @@ import pytest
 from wastesort.perceive.tracking import Track
 from wastesort.stations.conveyor_run import RunConfig, Seen, follow_tracks, run
 
-KEYS = ["station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen", "grasps_attempted", "grasps_succeeded", "released", "landed_correct", "landed_wrong", "missed_bins", "dropped", "grasps_per_hour", "tosses_per_hour", "sorted_per_hour", "toss_accuracy", "sort_accuracy", "purity_by_bin"]  # fmt: skip
+KEYS = (
+    "station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen",
+    "grasps_attempted", "grasps_succeeded", "released", "landed_correct", "landed_wrong",
+    "missed_bins", "dropped", "grasps_per_hour", "tosses_per_hour", "sorted_per_hour",
+    "toss_accuracy", "sort_accuracy", "purity_by_bin",
+)  # fmt: skip
 
 
 def wastesort(*args, cwd=None):
@@ -37,7 +42,8 @@ def test_the_run_sorts_items_off_the_moving_belt_and_its_books_add_up(toss_run):
     assert s["grasps_succeeded"] <= s["grasps_attempted"]
     assert s["released"] + s["dropped"] <= s["grasps_succeeded"]
     assert s["landed_correct"] + s["landed_wrong"] + s["missed_bins"] <= s["released"]
-    assert s["sorted_per_hour"] == pytest.approx(3600 * s["landed_correct"] / s["sim_seconds"], 0.01)
+    per_hour = 3600 * s["landed_correct"] / s["sim_seconds"]
+    assert s["sorted_per_hour"] == pytest.approx(per_hour, 0.01)
     assert abs(s["belt_speed_estimate"] - 0.2) < 0.02  # two looks a second apart, then refined
     lots = [json.loads(line) for line in (out / "lots.jsonl").read_text().splitlines()]
     for lot in lots:
