@@ -149,3 +149,18 @@ def test_fenced_json_is_accepted_and_extra_fields_are_not():
     )
     with pytest.raises(ValueError):
         parse_answer('{"name": "box", "category": "paper", "confidence": 0.3}')
+
+
+def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
+    """The whole run with its material labels from the (local) VLM: it says every crop is
+    metal, so everything the arm releases goes to the metal bin, whatever it really is."""
+    from wastesort.stations.conveyor_run import RunConfig, run
+
+    vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
+    cfg = RunConfig(minutes=0.3, masks="truth", classifier="vlm", seed=3, placement="place", vlm=vlm)
+    result = run(cfg)
+    assert FakeVlm.requests  # the crops went to the endpoint
+    grasped = [e for e in result.events if e["event"] == "grasped"]
+    assert grasped and all(e["bin"] == "metal" for e in grasped)
+    released = [e for e in result.events if e["event"] == "released"]
+    assert all(e["target"] == "bin_metal" for e in released)
