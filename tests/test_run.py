@@ -5,11 +5,9 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-from wastesort.perceive.tracking import Track
-from wastesort.stations.conveyor_run import RunConfig, Seen, follow_tracks, run
+from wastesort.stations.conveyor_run import RunConfig, run
 
 KEYS = (
     "station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen",
@@ -90,20 +88,6 @@ def test_bad_run_settings_get_one_line_naming_the_field(args, field):
     assert field in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
-def test_tracks_take_their_own_velocity_from_the_previous_look():
-    v = np.array([0.2, 0.0, 0.0])
-    p0 = np.array([[-0.5, 0.4, 0.8], [-0.2, 0.55, 0.8]])
-    rolling = np.array([0.16, 0.01, 0.0])  # a can that rolls back against the belt
-    p1 = np.array([p0[0] + v, p0[1] + rolling, [-1.2, 0.3, 0.8]])  # the third is new
-    prev = Seen([Track(p, 0.0) for p in p0], [None, None], [0, 1], 0.0)
-    now = Seen([Track(p, 1.0) for p in p1], [None] * 3, [0, 1, 2], 1.0)
-    along = follow_tracks(prev, now, 0.2)
-    assert sorted(along) == pytest.approx([0.16, 0.2])
-    assert np.allclose(now.tracks[0].v_W, v)
-    assert np.allclose(now.tracks[1].v_W, rolling)
-    assert now.tracks[2].v_W is None  # no earlier sighting: it rides at the belt's speed
-
-
 def test_bench_run_resumes_without_redoing_episodes(tmp_path):
     out = tmp_path / "episodes.jsonl"
     args = ["bench", "run", "--episodes", "1", "--minutes", "0.1", "--placement", "place",
@@ -126,7 +110,7 @@ def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():
 
 
 def test_cycle_times_are_read_from_the_event_log():
-    from wastesort.stations.conveyor_run import cycle_times
+    from wastesort.stations.run_report import cycle_times
 
     events = [{"t": 1.0, "event": "reach"}, {"t": 1.5, "event": "aim"},
               {"t": 3.0, "event": "grasped"}, {"t": 4.5, "event": "released"},

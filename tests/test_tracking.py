@@ -6,7 +6,7 @@ from wastesort.perceive.tracking import (
     estimate_belt_speed,
     fit_offset,
     intercept,
-    tracks_from_looks,
+    with_velocities,
 )
 
 
@@ -43,11 +43,13 @@ def test_offset_fit_chooses_the_degree_by_adjusted_r2():
         fit_offset(v[:3], quad[:3])
 
 
-def test_a_rolling_item_keeps_its_own_velocity():
-    p0 = np.array([[-0.8, 0.4, 0.8], [-0.6, 0.55, 0.8]])
-    p1 = np.array([[-0.6, 0.4, 0.8], [-0.5, 0.55, 0.8], [-1.2, 0.3, 0.8]])  # the 2nd lags
-    est = estimate_belt_speed(p0, p1, 1.0)
-    tracks = tracks_from_looks(p0, p1, 3.0, 4.0, est, ["a", "b", "c"])
-    assert est.pairs == 2 and [t.label for t in tracks] == ["a", "b", "c"]
-    assert np.allclose(tracks[1].at(5.0, est.speed), [-0.4, 0.55, 0.8])  # its own 0.1 m/s
-    assert np.allclose(tracks[2].at(5.0, est.speed), [-1.2 + est.speed, 0.3, 0.8])  # belt's
+def test_tracks_take_their_own_velocity_from_the_previous_look():
+    v = np.array([0.2, 0.0, 0.0])
+    p0 = np.array([[-0.5, 0.4, 0.8], [-0.2, 0.55, 0.8]])
+    rolling = np.array([0.16, 0.01, 0.0])  # a can that rolls back against the belt
+    p1 = np.array([p0[0] + v, p0[1] + rolling, [-1.2, 0.3, 0.8]])  # the third is new
+    now, along = with_velocities([Track(p, 0.0) for p in p0], [Track(p, 1.0) for p in p1], 0.2)
+    assert sorted(along) == pytest.approx([0.16, 0.2])
+    assert np.allclose(now[0].v_W, v)
+    assert np.allclose(now[1].v_W, rolling)
+    assert now[2].v_W is None  # no earlier sighting: it rides at the belt's speed

@@ -157,7 +157,9 @@ def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
     from wastesort.stations.conveyor_run import RunConfig, run
 
     vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
-    cfg = RunConfig(minutes=0.3, masks="truth", classifier="vlm", seed=3, placement="place", vlm=vlm)
+    cfg = RunConfig(
+        minutes=0.3, masks="truth", classifier="vlm", seed=3, placement="place", vlm=vlm
+    )
     result = run(cfg)
     assert FakeVlm.requests  # the crops went to the endpoint
     grasped = [e for e in result.events if e["event"] == "grasped"]

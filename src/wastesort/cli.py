@@ -374,7 +374,8 @@ def run_station(
 ) -> None:
     """The main job: sort what the belt brings, closed-loop, and report how it went."""
     from wastesort.perceive.vlm import VlmSettings
-    from wastesort.stations.conveyor_run import RunConfig, run, write_outputs
+    from wastesort.stations.conveyor_run import RunConfig, run
+    from wastesort.stations.run_report import write_outputs
     from wastesort.stations.video import Video
 
     if station != "conveyor":

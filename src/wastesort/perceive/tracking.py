@@ -85,16 +85,34 @@ class Track:
         return self.p_W + (t - self.t_seen) * v
 
 
-def tracks_from_looks(
-    p0_W: np.ndarray, p1_W: np.ndarray, t0: float, t1: float, est: BeltEstimate, labels=None
-) -> list[Track]:
-    """Tracks of the items at the second look: the matched ones with the velocity their own
-    two positions give, the rest (fed in between) riding at the belt's speed."""
-    v = {j: (np.asarray(p1_W[j]) - p0_W[i]) / (t1 - t0) for i, j in est.matches}
-    return [
-        Track(np.asarray(p), t1, None if labels is None else labels[j], v.get(j))
-        for j, p in enumerate(p1_W)
-    ]
+def with_velocities(
+    prev: list[Track], now: list[Track], speed: float, along_W=(1.0, 0.0, 0.0), radius_m=0.06
+) -> tuple[list[Track], list[float]]:
+    """The tracks of a new look, each given the velocity its own move since the previous look
+    shows, where an item of that look, carried on at the belt's speed, lands within `radius_m`
+    of it (greedy, nearest first; others keep none); and those velocities' along-belt parts."""
+    now = list(now)
+    if not prev or not now or now[0].t_seen - prev[0].t_seen < 0.3:
+        return now, []
+    dt = now[0].t_seen - prev[0].t_seen
+    e = np.asarray(along_W, float)
+    pred = np.array([tr.at(now[0].t_seen, speed, e) for tr in prev])
+    cur = np.array([tr.p_W for tr in now])
+    dist = np.linalg.norm(pred[:, None, :2] - cur[None, :, :2], axis=-1)
+    used_prev, used_now, along = set(), set(), []
+    for flat in np.argsort(dist, axis=None):
+        i, j = np.unravel_index(flat, dist.shape)
+        if dist[i, j] > radius_m:
+            break
+        if i in used_prev or j in used_now:
+            continue
+        used_prev.add(i)
+        used_now.add(j)
+        v = (cur[j] - prev[i].p_W) / dt
+        v[2] = 0.0  # a centre's height changes with the side the camera sees
+        now[j] = Track(now[j].p_W, now[j].t_seen, now[j].label, v)
+        along.append(float(v @ e))
+    return now, along
 
 
 def intercept(

@@ -13,7 +13,6 @@ there is no home pose in the cycle.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,21 +25,17 @@ from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import plan
 from wastesort.motion.trajectory import plan_joint_move
-from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, majority_item
-from wastesort.perceive.detector import Detector
-from wastesort.perceive.oracle import GroundTruthMasks
-from wastesort.perceive.pipeline import PerceptionSettings, perceive
-from wastesort.perceive.tracking import Track, estimate_belt_speed
-from wastesort.perceive.vlm import VlmClassifier, VlmSettings
-from wastesort.sense.camera import RGBDCamera
+from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocities
+from wastesort.perceive.vlm import VlmSettings
 from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
-from .calibration import support_plane
-from .ledger import EventLog, Ledger, fraction, rate_per_hour
+from .eyes import Eyes, Seen
+from .ledger import EventLog, Ledger
 from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
+from .run_report import RunResult, cycle_times, summarize
 from .schedule import SCHEDULES, choose
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
@@ -96,87 +91,9 @@ class RunConfig:
 
 
 @dataclass
-class RunResult:
-    summary: dict
-    events: list[dict]
-    lots: list[dict]
-    bins: list[dict]  # the sorting bins: name, centre, size, yaw, for the landing plot
-
-
-@dataclass
-class Seen:
-    """One look: the tracks the robot uses, and what the ledger needs to know of them."""
-
-    tracks: list[Track]  # each labelled with the bin its classifier chose
-    objects: list  # FusedObject per track
-    items: list[int]  # ground-truth item id per track (−1: none), for the accounting only
-    t: float
-
-
-@dataclass
 class _Aim:
     row: dict | None = None
     watch: object = None
-
-
-class Eyes:
-    """The overhead camera and the perception step on its frames."""
-
-    def __init__(self, st, cfg: RunConfig, model: Path | None):
-        sc = st.scene
-        cam = st.layout.camera
-        self.st, self.cfg = st, cfg
-        self.camera = RGBDCamera(sc.model, "overhead", cam.width, cam.height)
-        kinds = [it.kind for it in sc.items]
-        self.masks = GroundTruthMasks(kinds) if cfg.masks == "truth" else Detector(model)
-        if cfg.classifier == "oracle":
-            self.classifier = OracleClassifier(kinds)
-        elif cfg.classifier == "vlm":
-            self.classifier = VlmClassifier(cfg.vlm)
-        else:
-            self.classifier = DetectorClassifier()
-        self.settings = PerceptionSettings(support=support_plane(st, "conveyor"))
-        self.looks = 0
-
-    def look(self) -> Seen:
-        sc = self.st.scene
-        frame = self.camera.capture(sc.data, sc.geom_item)
-        seen = perceive([frame], self.masks, self.classifier, self.settings, seed=self.looks)
-        self.looks += 1
-        tracks, items = [], []
-        for o in seen.objects:
-            tracks.append(Track(o.p_WO, float(sc.data.time), o.bin.value))
-            items.append(majority_item(frame.seg, o.views[0].mask))
-        return Seen(tracks, seen.objects, items, float(sc.data.time))
-
-    def close(self) -> None:
-        self.camera.close()
-
-
-def follow_tracks(prev: Seen | None, now: Seen, speed: float, radius_m: float = 0.06) -> list:
-    """Give each track of `now` the velocity its own move since `prev` shows, where an item of
-    `prev`, carried on at the belt's speed, lands within `radius_m` of it (greedy, nearest
-    first); returns those velocities' along-belt parts."""
-    if prev is None or not prev.tracks or not now.tracks or now.t - prev.t < 0.3:
-        return []
-    pred = np.array([tr.at(now.t, speed) for tr in prev.tracks])
-    cur = np.array([tr.p_W for tr in now.tracks])
-    dist = np.linalg.norm(pred[:, None, :2] - cur[None, :, :2], axis=-1)
-    used_prev, used_now, along = set(), set(), []
-    for flat in np.argsort(dist, axis=None):
-        i, j = np.unravel_index(flat, dist.shape)
-        if dist[i, j] > radius_m:
-            break
-        if i in used_prev or j in used_now:
-            continue
-        used_prev.add(i)
-        used_now.add(j)
-        v = (cur[j] - prev.tracks[i].p_W) / (now.t - prev.t)
-        v[2] = 0.0
-        t = now.tracks[j]
-        now.tracks[j] = Track(t.p_W, t.t_seen, t.label, v)
-        along.append(float(v[0]))
-    return along
 
 
 class ConveyorRun:
@@ -191,7 +108,7 @@ class ConveyorRun:
         self.t0 = float(self.d.time)
         self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
         self.ledger = Ledger(st, self.log)
-        self.eyes = Eyes(st, cfg, model)
+        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm)
         self.hand = robotiq_2f85()
         self.residual = load_residual() if cfg.residual else TossResidual()
         self.limits, self.noise = toss_limits(st), ReleaseNoise()
@@ -234,12 +151,14 @@ class ConveyorRun:
 
     def _take(self, prev: Seen | None, now: Seen) -> Seen:
         self.stats["looks"] += 1
+        if prev is not None:
+            now.tracks, along = with_velocities(prev.tracks, now.tracks, self.speed)
+        else:
+            along = []
         # Gated by the first estimate: an item lifted by the arm or stuck against another moves
         # at no belt speed, and a few of those would drag the median along.
         v0 = self.first_speed
-        self.samples += [
-            v for v in follow_tracks(prev, now, self.speed) if abs(v - v0) <= 0.3 * v0 + 0.02
-        ]
+        self.samples += [v for v in along if abs(v - v0) <= 0.3 * v0 + 0.02]
         if len(self.samples) >= 3:
             self.speed = float(np.median(self.samples[-30:]))
         self.prev = now
@@ -431,7 +350,7 @@ class ConveyorRun:
         self.ledger.watch()
         self.eyes.close()
         self.log.close()
-        summary = _summary(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
+        summary = summarize(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
                            self.speed) | cycle_times(self.log.events)  # fmt: skip
         m, d = self.st.scene.model, self.d
         bins = []
@@ -465,80 +384,3 @@ def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,
             break
         now = r.step(now)
     return r.finish(time.perf_counter() - wall0)
-
-
-def cycle_times(events: list[dict]) -> dict:
-    """Median seconds of a pick (reach → held or missed) and of a release (held → released,
-    the toss or the place), from the event log."""
-
-    def after(i: int, names: tuple[str, ...]):
-        return next((e for e in events[i + 1 :] if e["event"] in names), None)
-
-    pick, release = [], []
-    for i, e in enumerate(events):
-        if e["event"] == "reach":
-            end = after(i, ("grasped", "grasp_failed"))
-            if end:
-                pick.append(end["t"] - e["t"])
-        elif e["event"] == "grasped":
-            end = after(i, ("released", "dropped"))
-            if end and end["event"] == "released":
-                release.append(end["t"] - e["t"])
-    med = lambda x: round(float(np.median(x)), 3) if x else None  # noqa: E731
-    return {"pick_s_median": med(pick), "release_s_median": med(release)}
-
-
-def _summary(cfg: RunConfig, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
-             speed: float) -> dict:  # fmt: skip
-    c = ledger.counts()
-    released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
-    in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
-    landed = c["sorted"] + c["wrong_bin"] + c["missed"]
-    return {
-        "station": "conveyor",
-        "placement": cfg.placement,
-        "seed": cfg.seed,
-        "masks": cfg.masks,
-        "classifier": cfg.classifier,
-        "picker": cfg.picker,
-        "schedule": cfg.schedule,
-        "belt_speed": cfg.belt_speed,
-        "belt_speed_estimate": round(speed, 4),
-        "sim_seconds": round(sim_s, 2),
-        "wall_seconds": round(wall_s, 2),
-        "items_fed": len(ledger.lots),
-        "items_seen": sum(lot.seen for lot in ledger.lots),
-        "grasps_attempted": stats["grasps_attempted"],
-        "grasps_succeeded": stats["grasps_succeeded"],
-        "released": stats["released"],
-        "landed_correct": c["sorted"],
-        "landed_wrong": c["wrong_bin"],
-        "missed_bins": c["missed"],
-        "dropped": stats["dropped"],
-        "passed": c["passed"],
-        "grasps_per_hour": rate_per_hour(stats["grasps_succeeded"], sim_s),
-        "tosses_per_hour": rate_per_hour(stats["released"], sim_s),
-        "sorted_per_hour": rate_per_hour(c["sorted"], sim_s),
-        "landed_in_target": in_target,
-        "toss_accuracy": fraction(in_target, len(released)),
-        "sort_accuracy": fraction(c["sorted"], landed),
-        "purity_by_bin": ledger.purity_by_bin(),
-        "idle_seconds": round(stats["idle_s"], 2),
-    }
-
-
-def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
-    """summary.json, lots.jsonl (each item's fate), the two plots, and the MP4 if recorded;
-    events.jsonl was written as the run went."""
-    from .run_plots import plot_landings, plot_throughput
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = [out_dir / "summary.json", out_dir / "lots.jsonl"]
-    files[0].write_text(json.dumps(result.summary, indent=1) + "\n")
-    files[1].write_text("".join(json.dumps(row) + "\n" for row in result.lots))
-    files.append(plot_throughput(result.events, result.summary["sim_seconds"],
-                                 out_dir / "throughput.png"))  # fmt: skip
-    files.append(plot_landings(result.lots, result.bins, out_dir / "landings.png"))
-    if video is not None and video.frames:
-        files.append(video.write(out_dir / "run.mp4"))
-    return files

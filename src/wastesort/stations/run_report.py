@@ -1,0 +1,97 @@
+"""What a run reports: its summary (the issue's keys, rates per simulated hour), the median
+pick and release times from its event log, and the files `--out` writes."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .ledger import Ledger, fraction, rate_per_hour
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    events: list[dict]
+    lots: list[dict]
+    bins: list[dict]  # the sorting bins: name, centre, size, yaw, for the landing plot
+
+
+def cycle_times(events: list[dict]) -> dict:
+    """Median seconds of a pick (reach → held or missed) and of a release (held → released,
+    the toss or the place), from the event log."""
+
+    def after(i: int, names: tuple[str, ...]):
+        return next((e for e in events[i + 1 :] if e["event"] in names), None)
+
+    pick, release = [], []
+    for i, e in enumerate(events):
+        if e["event"] == "reach":
+            end = after(i, ("grasped", "grasp_failed"))
+            if end:
+                pick.append(end["t"] - e["t"])
+        elif e["event"] == "grasped":
+            end = after(i, ("released", "dropped"))
+            if end and end["event"] == "released":
+                release.append(end["t"] - e["t"])
+    med = lambda x: round(float(np.median(x)), 3) if x else None  # noqa: E731
+    return {"pick_s_median": med(pick), "release_s_median": med(release)}
+
+
+def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
+             speed: float) -> dict:  # fmt: skip
+    c = ledger.counts()
+    released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
+    in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
+    landed = c["sorted"] + c["wrong_bin"] + c["missed"]
+    return {
+        "station": "conveyor",
+        "placement": cfg.placement,
+        "seed": cfg.seed,
+        "masks": cfg.masks,
+        "classifier": cfg.classifier,
+        "picker": cfg.picker,
+        "schedule": cfg.schedule,
+        "belt_speed": cfg.belt_speed,
+        "belt_speed_estimate": round(speed, 4),
+        "sim_seconds": round(sim_s, 2),
+        "wall_seconds": round(wall_s, 2),
+        "items_fed": len(ledger.lots),
+        "items_seen": sum(lot.seen for lot in ledger.lots),
+        "grasps_attempted": stats["grasps_attempted"],
+        "grasps_succeeded": stats["grasps_succeeded"],
+        "released": stats["released"],
+        "landed_correct": c["sorted"],
+        "landed_wrong": c["wrong_bin"],
+        "missed_bins": c["missed"],
+        "dropped": stats["dropped"],
+        "passed": c["passed"],
+        "grasps_per_hour": rate_per_hour(stats["grasps_succeeded"], sim_s),
+        "tosses_per_hour": rate_per_hour(stats["released"], sim_s),
+        "sorted_per_hour": rate_per_hour(c["sorted"], sim_s),
+        "landed_in_target": in_target,
+        "toss_accuracy": fraction(in_target, len(released)),
+        "sort_accuracy": fraction(c["sorted"], landed),
+        "purity_by_bin": ledger.purity_by_bin(),
+        "idle_seconds": round(stats["idle_s"], 2),
+    }
+
+
+def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
+    """summary.json, lots.jsonl (each item's fate), the two plots, and the MP4 if recorded;
+    events.jsonl was written as the run went."""
+    from .run_plots import plot_landings, plot_throughput
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [out_dir / "summary.json", out_dir / "lots.jsonl"]
+    files[0].write_text(json.dumps(result.summary, indent=1) + "\n")
+    files[1].write_text("".join(json.dumps(row) + "\n" for row in result.lots))
+    files.append(plot_throughput(result.events, result.summary["sim_seconds"],
+                                 out_dir / "throughput.png"))  # fmt: skip
+    files.append(plot_landings(result.lots, result.bins, out_dir / "landings.png"))
+    if video is not None and video.frames:
+        files.append(video.write(out_dir / "run.mp4"))
+    return files
