@@ -128,7 +128,7 @@ class ConveyorRun:
         self.q_watch = None if ik is None else ik.q
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "looks": 0}  # fmt: skip
-        self.tries: dict[int, int] = {}  # grasps per lot
+        self.misses: list[Track] = []  # items a grasp missed, as tracked when it was tried
         self.speed = self.first_speed = 0.0  # the belt's, as the robot estimates it
         self.samples: list[float] = []  # along-belt velocities of items seen twice
         self.prev: Seen | None = None
@@ -189,11 +189,14 @@ class ConveyorRun:
         """Tracks worth a grasp, and the best grasp on each: items of a bin the station has,
         not tried too often, with a grasp the planner finds; items of other bins ride on to the
         end of the line, as on a real one."""
-        cfg, ledger = self.cfg, self.ledger
+        cfg, t = self.cfg, self.d.time
+        self.misses = [m for m in self.misses if t - m.t_seen < 20.0]  # long gone by now
         usable, grasps = [], []
-        for k, (tr, item, o) in enumerate(zip(now.tracks, now.items, now.objects)):
-            lot = ledger.lot_of(item) if item >= 0 else None
-            if tr.label not in self.sites or (lot and self.tries.get(lot.lot, 0) >= cfg.max_tries):
+        for k, (tr, o) in enumerate(zip(now.tracks, now.objects)):
+            p = tr.at(t, self.speed)
+            # The robot's own memory of its misses, by where each missed item should be now.
+            tried = sum(np.linalg.norm((m.at(t, self.speed) - p)[:2]) < 0.08 for m in self.misses)
+            if tr.label not in self.sites or tried >= cfg.max_tries:
                 continue
             others = [x.p_W for x in now.objects if x is not o]
             cons = GraspConstraints(support=self.eyes.settings.support,
@@ -277,7 +280,6 @@ class ConveyorRun:
                 track_error_m=None if err is None else round(float(err), 4))  # fmt: skip
         stats["grasps_attempted"] += 1
         if lot is not None:
-            self.tries[lot.lot] = self.tries.get(lot.lot, 0) + 1
             lot.grasps += 1
         aim = self._watch_the_close(item, track, e)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
@@ -301,6 +303,7 @@ class ConveyorRun:
                     reason=out.reason or "nothing held", touched=touched,
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
             st.drive.gripper.open(d)
+            self.misses.append(track)
             self.stand_aside()
             return
         stats["grasps_succeeded"] += 1
