@@ -48,8 +48,7 @@ def test_tracks_take_their_own_velocity_from_the_previous_look():
     p0 = np.array([[-0.5, 0.4, 0.8], [-0.2, 0.55, 0.8]])
     rolling = np.array([0.16, 0.01, 0.0])  # a can that rolls back against the belt
     p1 = np.array([p0[0] + v, p0[1] + rolling, [-1.2, 0.3, 0.8]])  # the third is new
-    now, along = with_velocities([Track(p, 0.0) for p in p0], [Track(p, 1.0) for p in p1], 0.2)
-    assert sorted(along) == pytest.approx([0.16, 0.2])
+    now = with_velocities([Track(p, 0.0) for p in p0], [Track(p, 1.0) for p in p1], 0.2)
     assert np.allclose(now[0].v_W, v)
     assert np.allclose(now[1].v_W, rolling)
     assert now[2].v_W is None  # no earlier sighting: it rides at the belt's speed

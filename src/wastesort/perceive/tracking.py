@@ -53,21 +53,25 @@ def estimate_belt_speed(
     off = d - along[..., None] * e
     cross = np.linalg.norm(off[..., :2], axis=-1)
     ok = (along >= -0.01) & (along <= max_speed * dt) & (cross <= max_cross_m)
-    cost = np.where(ok, cross, np.inf)
-    moves, pairs, used0, used1 = [], [], set(), set()
+    pairs = greedy_pairs(np.where(ok, cross, np.inf))
+    if not pairs:
+        return None
+    moves = [along[i, j] for i, j in pairs]
+    return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt, tuple(pairs))
+
+
+def greedy_pairs(cost: np.ndarray) -> list[tuple[int, int]]:
+    """(row, column) pairs in order of increasing finite cost, each row and column used once."""
+    pairs, rows, cols = [], set(), set()
     for flat in np.argsort(cost, axis=None):
-        i, j = np.unravel_index(flat, cost.shape)
+        i, j = (int(k) for k in np.unravel_index(flat, cost.shape))
         if not np.isfinite(cost[i, j]):
             break
-        if i in used0 or j in used1:
-            continue
-        used0.add(i)
-        used1.add(j)
-        moves.append(along[i, j])
-        pairs.append((int(i), int(j)))
-    if not moves:
-        return None
-    return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt, tuple(pairs))
+        if i not in rows and j not in cols:
+            rows.add(i)
+            cols.add(j)
+            pairs.append((i, j))
+    return pairs
 
 
 @dataclass(frozen=True)
@@ -87,32 +91,23 @@ class Track:
 
 def with_velocities(
     prev: list[Track], now: list[Track], speed: float, along_W=(1.0, 0.0, 0.0), radius_m=0.06
-) -> tuple[list[Track], list[float]]:
+) -> list[Track]:
     """The tracks of a new look, each given the velocity its own move since the previous look
     shows, where an item of that look, carried on at the belt's speed, lands within `radius_m`
-    of it (greedy, nearest first; others keep none); and those velocities' along-belt parts."""
+    of it (greedy, nearest first; others keep none)."""
     now = list(now)
     if not prev or not now or now[0].t_seen - prev[0].t_seen < 0.3:
-        return now, []
+        return now
     dt = now[0].t_seen - prev[0].t_seen
     e = np.asarray(along_W, float)
     pred = np.array([tr.at(now[0].t_seen, speed, e) for tr in prev])
     cur = np.array([tr.p_W for tr in now])
     dist = np.linalg.norm(pred[:, None, :2] - cur[None, :, :2], axis=-1)
-    used_prev, used_now, along = set(), set(), []
-    for flat in np.argsort(dist, axis=None):
-        i, j = np.unravel_index(flat, dist.shape)
-        if dist[i, j] > radius_m:
-            break
-        if i in used_prev or j in used_now:
-            continue
-        used_prev.add(i)
-        used_now.add(j)
+    for i, j in greedy_pairs(np.where(dist <= radius_m, dist, np.inf)):
         v = (cur[j] - prev[i].p_W) / dt
         v[2] = 0.0  # a centre's height changes with the side the camera sees
         now[j] = Track(now[j].p_W, now[j].t_seen, now[j].label, v)
-        along.append(float(v @ e))
-    return now, along
+    return now
 
 
 def intercept(

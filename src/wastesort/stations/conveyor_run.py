@@ -129,7 +129,7 @@ class ConveyorRun:
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "looks": 0}  # fmt: skip
         self.misses: list[Track] = []  # items a grasp missed, as tracked when it was tried
-        self.speed = self.first_speed = 0.0  # the belt's, as the robot estimates it
+        self.speed = 0.0  # the belt's, as the robot estimates it
         self.samples: list[float] = []  # along-belt velocities of items seen twice
         self.prev: Seen | None = None
         self._steps = 0
@@ -152,13 +152,15 @@ class ConveyorRun:
     def _take(self, prev: Seen | None, now: Seen) -> Seen:
         self.stats["looks"] += 1
         if prev is not None:
-            now.tracks, along = with_velocities(prev.tracks, now.tracks, self.speed)
-        else:
-            along = []
-        # Gated by the first estimate: an item lifted by the arm or stuck against another moves
-        # at no belt speed, and a few of those would drag the median along.
-        v0 = self.first_speed
-        self.samples += [v for v in along if abs(v - v0) <= 0.3 * v0 + 0.02]
+            now.tracks = with_velocities(prev.tracks, now.tracks, self.speed)
+        # Items on the belt only (one in the hand moves at the arm's speed), gated by the
+        # estimate so far: one stuck against another moves at no belt speed, and a few of those
+        # would drag the median along.
+        v0, top = self.speed, self.st.belt.top_z + 0.12
+        self.samples += [
+            float(t.v_W[0]) for t in now.tracks
+            if t.v_W is not None and t.p_W[2] < top and abs(t.v_W[0] - v0) <= 0.3 * v0 + 0.02
+        ]  # fmt: skip
         if len(self.samples) >= 3:
             self.speed = float(np.median(self.samples[-30:]))
         self.prev = now
@@ -170,6 +172,9 @@ class ConveyorRun:
     def estimate_belt_speed(self) -> Seen:
         """The paper's: the same items in two looks 1 s apart (again, until two looks share an
         item). Returns the second look."""
+        # Items dropped as the run starts roll for a couple of seconds; the belt is measured
+        # on what rides it.
+        self.st.run(max(0.0, self.t0 + 2.0 - self.d.time))
         est = None
         while est is None and self.d.time < self.t0 + 30.0:  # until two looks share an item
             first = self.look()
@@ -180,7 +185,7 @@ class ConveyorRun:
                 np.array([t.p_W for t in now.tracks]).reshape(-1, 3),
                 now.t - first.t,
             )
-        self.speed = self.first_speed = est.speed if est is not None else 0.0
+        self.speed = est.speed if est is not None else 0.0
         self.log.add(self.d.time, "belt_speed", speed=round(self.speed, 4),
                      pairs=est.pairs if est else 0)  # fmt: skip
         return self._take(first, now)
