@@ -2,13 +2,13 @@
 
 The state machine, each state logged as an event:
   look ×2 (Δt = 1 s) → belt speed → [look → choose → pick (meet the item where it will be) →
-  toss | place → look …], idling over the belt when nothing can be met.
+  look → toss | place → look …], waiting beside the belt when nothing can be met.
 Perception is one overhead RGB-D frame: detector masks (or the simulator's), the chosen material
 classifier, back-projection onto the calibrated belt plane. Tracks carry each item's own
-velocity from consecutive looks. Looks happen while the arm is away from the belt (after a
-release), so it hides nothing; each costs `latency_s` of simulated time before anything acts
-on it. The arm tosses from where its grasp ended and picks again from where its toss ended:
-there is no home pose in the cycle.
+velocity from consecutive looks, about two seconds apart: one as the arm lifts an item away,
+one after its release, when the arm is away from the belt and hides nothing; a look costs
+`latency_s` of simulated time before anything acts on it. The arm tosses from where its grasp
+ended and picks again from where its toss ended: there is no home pose in the cycle.
 """
 
 from __future__ import annotations
@@ -58,13 +58,15 @@ class RunConfig:
     seed: int = 0
     residual: bool = True
     speed_fraction: float = 1.0  # of the UR5e's datasheet joint limits
-    grip_n: float = 25.0  # firmer than the toss bench's 15 N: full-speed swings shake items loose
+    grip_n: float = 25.0  # the toss bench's 15 N was for swings at 64 % speed; these run at 100 %
     latency_s: float = 0.15  # simulated time from a look to acting on it
     window_x: tuple[float, float] = (-0.55, 0.35)  # where along the belt the arm picks, m
     max_tries: int = 2  # grasps per item before it is let pass
     close_s: float = 0.3  # dwell over the item while the fingers close on it
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
-    tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
+    tool: ToolMoves = ToolMoves(
+        0.5, 4.0, 60.0, 0.05
+    )  # twice the static picks' speed: ~0.4 s a line
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     vlm: VlmSettings = field(default_factory=VlmSettings)
 
@@ -251,7 +253,7 @@ class ConveyorRun:
         st.run(cfg.latency_s)
         usable, grasps = self.candidates(now)
         tracks = [now.tracks[k] for k in usable]
-        pick_s = 1.2 * (1 + cfg.belt_speed)
+        pick_s = 1.2 * (1 + self.speed)  # down, close, lift (~1.1 s), with a margin
         choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
                         cfg.schedule, cfg.speed_fraction) if tracks else None  # fmt: skip
         if choice is None:
@@ -314,20 +316,23 @@ class ConveyorRun:
         stats["grasps_succeeded"] += 1
         bin_name, kind = track.label, now.objects[k].kind
         log.add(d.time, "grasped", lot=lot.lot, label=kind, bin=bin_name)
-        self.look()  # the arm is up and leaving: the look a second before the next one
+        self.look()  # the arm is up and leaving: the look before the one after the release
         site, target = self.sites[bin_name], self.targets[bin_name]
         ran, reason = False, ""
         if cfg.placement == "toss":
-            plans = at_ratio(self.tosses[bin_name], target, self.limits, self.noise,
-                             self.residual.ratio(kind))  # fmt: skip
-            res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
-                             watch_s=0.0, speed_fraction=cfg.speed_fraction,
-                             nearest_within=cfg.toss_slack)  # fmt: skip
+            rim_z, ratio = float(target.p_W[2]), self.residual.ratio(kind)
+
+            def throw(plans):
+                return toss(
+                    st, item, plans, rim_z, limits=self.limits, watch_s=0.0,
+                    speed_fraction=cfg.speed_fraction, nearest_within=cfg.toss_slack,
+                )  # fmt: skip
+
+            res, used = throw(
+                at_ratio(self.tosses[bin_name], target, self.limits, self.noise, ratio)
+            )
             if used is None:  # a kind that flies short may need other lines: search once for it
-                plans = tosses_for(st, target, self.residual.ratio(kind))
-                res, used = toss(st, item, plans, float(target.p_W[2]), limits=self.limits,
-                                 watch_s=0.0, speed_fraction=cfg.speed_fraction,
-                             nearest_within=cfg.toss_slack)  # fmt: skip
+                res, used = throw(tosses_for(st, target, ratio))
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":
