@@ -118,3 +118,22 @@ def test_cycle_times_are_read_from_the_event_log():
               {"t": 7.0, "event": "reach"}, {"t": 9.0, "event": "grasped"},
               {"t": 9.5, "event": "dropped"}]  # fmt: skip
     assert cycle_times(events) == {"pick_s_median": 2.0, "release_s_median": 1.5}
+
+
+def test_a_run_video_holds_both_cameras_side_by_side(tmp_path):
+    import imageio.v3 as iio
+
+    from wastesort import stations
+    from wastesort.stations.video import Video
+    from wastesort.world.config_file import station_layout
+
+    st = stations.build("conveyor", station_layout("conveyor", items_on_belt=2), 0)
+    video = Video(("overhead", "side"), fps=10, size=(160, 120))
+    for _ in range(round(0.5 / st.scene.model.opt.timestep)):
+        st.step()
+        video.step(st)
+    path = video.write(tmp_path / "run.mp4")
+    video.close()
+    frames = iio.imread(path)
+    assert len(frames) == len(video.frames) >= 5
+    assert frames.shape[1:3] == (120, 320)  # two 160 × 120 views side by side
