@@ -20,7 +20,7 @@ from wastesort.errors import ConfigError
 from wastesort.perceive.tracking import fit_offset
 from wastesort.stations.conveyor_run import PLACEMENTS, RunConfig, run
 
-from .grasp import _in_pool, wilson95
+from .grasp import in_pool, wilson95
 
 MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accuracy",
             "sort_accuracy", "wall_seconds")  # fmt: skip
@@ -93,7 +93,7 @@ def run_episodes(
         progress(len(have))
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as f:
-        for row in _in_pool(_one, jobs, workers):
+        for row in in_pool(_one, jobs, workers):
             row["settings"] = settings(bench)
             f.write(json.dumps(row) + "\n")
             f.flush()
@@ -151,7 +151,7 @@ def offset_study(
     jobs = [(RunConfig(belt_speed=v, minutes=minutes, masks="truth", seed=seed + k),)
             for k, v in enumerate(speeds)]  # fmt: skip
     aims = []
-    for rows in _in_pool(_aims, jobs, workers):
+    for rows in in_pool(_aims, jobs, workers):
         aims += rows
         if progress:
             progress(1)

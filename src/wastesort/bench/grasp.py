@@ -184,7 +184,7 @@ def collect_outcomes(
         progress(cfg.trials - len(todo))
     written = 0
     with out.open("a") as f:
-        for row in _in_pool(_explore_one, [(gpd, i, explore) for i in todo], workers):
+        for row in in_pool(_explore_one, [(gpd, i, explore) for i in todo], workers):
             f.write(json.dumps(row) + "\n")
             f.flush()  # what is written survives an interruption
             written += 1
@@ -193,7 +193,7 @@ def collect_outcomes(
     return written
 
 
-def _in_pool(fn, jobs: list[tuple], workers: int):
+def in_pool(fn, jobs: list[tuple], workers: int):
     """fn(*job) for each job, yielded as each finishes: here, or in a pool of processes."""
     if workers <= 1:
         for job in jobs:
@@ -245,7 +245,7 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
     if cfg.masks == "model":
         Detector(model)  # a missing or broken model fails here, before any trial runs
     rows: list[dict] = []
-    for row in _in_pool(_trial_job, [(cfg, i, model) for i in range(cfg.trials)], workers):
+    for row in in_pool(_trial_job, [(cfg, i, model) for i in range(cfg.trials)], workers):
         rows.append(row)
         if progress:
             progress(1)

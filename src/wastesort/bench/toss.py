@@ -25,7 +25,7 @@ from wastesort.toss.ballistics import ReleaseNoise, hit_probability
 from wastesort.toss.release import plan_release
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual
 
-from .grasp import GraspBench, _in_pool, held, plan_for, scene, wilson95
+from .grasp import GraspBench, held, in_pool, plan_for, scene, wilson95
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def run(cfg: TossBench, progress=None, workers: int = 1, out: Path | None = None
     cfg.validate()
     residual = load_residual() if cfg.residual else TossResidual()
     rows = []
-    for row in _in_pool(trial, [(cfg, i, residual) for i in range(cfg.trials)], workers):
+    for row in in_pool(trial, [(cfg, i, residual) for i in range(cfg.trials)], workers):
         rows.append(row)
         if progress:
             progress(1)

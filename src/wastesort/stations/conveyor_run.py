@@ -129,7 +129,7 @@ class ConveyorRun:
         ik = solve_in_branch(st.drive, X, ready, ready)
         self.q_watch = None if ik is None else ik.q
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
-                      "idle_s": 0.0, "looks": 0}  # fmt: skip
+                      "idle_s": 0.0}  # fmt: skip
         self.misses: list[Track] = []  # items a grasp missed, as tracked when it was tried
         self.speed = 0.0  # the belt's, as the robot estimates it
         self.samples: list[float] = []  # along-belt velocities of items seen twice
@@ -152,7 +152,6 @@ class ConveyorRun:
         return self._take(self.prev, self.eyes.look())
 
     def _take(self, prev: Seen | None, now: Seen) -> Seen:
-        self.stats["looks"] += 1
         if prev is not None:
             now.tracks = with_velocities(prev.tracks, now.tracks, self.speed)
         # Items on the belt only (one in the hand moves at the arm's speed), gated by the

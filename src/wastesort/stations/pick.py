@@ -82,7 +82,7 @@ def solve_in_branch(drive, X: np.ndarray, q0: np.ndarray, q_ref=None):
     return None
 
 
-def _pre_grasp(drive, hand: HandGeometry, X_WG: np.ndarray, q0: np.ndarray, q_ref=None):
+def pre_grasp(drive, hand: HandGeometry, X_WG: np.ndarray, q0: np.ndarray, q_ref=None):
     """(X_WT at the grasp, IK at the pre-grasp) for the finger order whose wrist turns less of
     the two equivalent ones; None if neither pre-grasp is reachable (in q_ref's branch)."""
     best = None
@@ -107,7 +107,7 @@ def pick(
 ) -> PickOutcome:
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
-    best = _pre_grasp(drive, hand, grasp.X_WG, q0)
+    best = pre_grasp(drive, hand, grasp.X_WG, q0)
     if best is None:
         return PickOutcome(False, None, UNREACHABLE)
     X, ik = best
@@ -158,7 +158,7 @@ def pick_moving(
     for _ in range(6):
         X_WG = grasp.X_WG.copy()
         X_WG[:3, 3] += e * v_belt * (t_meet - t_seen)
-        best = _pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
+        best = pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
         if best is None:
             return PickOutcome(False, None, UNREACHABLE)
         X, ik = best

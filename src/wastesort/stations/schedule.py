@@ -19,7 +19,7 @@ from wastesort.grasp.candidate import Grasp
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.tracking import Track, intercept
 
-from .pick import _pre_grasp
+from .pick import pre_grasp
 
 SCHEDULES = ("fifo", "nearest")
 
@@ -41,7 +41,7 @@ def time_to_reach(station, hand, grasp: Grasp, track: Track, speed_fraction: flo
     def T(p_W: np.ndarray) -> float | None:
         X_WG = grasp.X_WG.copy()
         X_WG[:3, 3] += p_W - track.p_W
-        best = _pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
+        best = pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
         if best is None:
             return None
         move = plan_joint_move(q0, best[1].q, drive.servo.limits, speed_fraction)
