@@ -8,6 +8,7 @@ import numpy as np
 from pycocotools.coco import COCO
 
 from wastesort.dataset.formats import image_annotations, split_of
+from wastesort.dataset.sensor_effects import SensorEffects, apply
 from wastesort.perceive.masks import mask_polygons, merge_polygons
 from wastesort.world.taxonomy import KINDS
 
@@ -87,3 +88,23 @@ def test_bad_arguments_exit_2(tmp_path):
         text=True,
     )
     assert r.returncode == 2 and r.stderr.startswith("wastesort: images:")
+
+
+def test_sensor_effects_degrade_the_image_but_not_the_items_under_a_new_background():
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    seg = np.full((60, 80), -1)
+    seg[20:40, 30:50] = 3
+    only_bg = SensorEffects(p_blur=0, p_motion_blur=0, p_noise=0, p_gamma=0, p_jpeg=0,
+                            p_background=1.0)  # fmt: skip
+    out = apply(rgb, seg, np.random.default_rng(1), only_bg)
+    assert out.shape == rgb.shape and out.dtype == np.uint8
+    assert np.array_equal(out[seg == 3], rgb[seg == 3])
+    assert np.abs(out[seg < 0].astype(int) - rgb[seg < 0]).mean() > 20
+    everything = SensorEffects(1.0, (1.0, 1.0), 1.0, (5, 5), 1.0, (5.0, 5.0), 1.0, (1.2, 1.2), 1.0)
+    a = apply(rgb, seg, np.random.default_rng(2), everything)
+    b = apply(rgb, seg, np.random.default_rng(2), everything)
+    assert np.array_equal(a, b)  # one seed, one image
+    # Blur takes out most of the pixel-to-pixel contrast of a random image.
+    contrast = [np.abs(np.diff(x.astype(int), axis=1)).mean() for x in (a, rgb)]
+    assert contrast[0] < 0.5 * contrast[1]

@@ -104,3 +104,25 @@ def test_an_empty_scene_gives_no_detections_not_an_error():
         coeffs, np.zeros((32, 8, 8), np.float32), boxes, Letterbox(1.0, (32, 32), (30, 30))
     )
     assert masks.shape == (0, 30, 30)
+
+
+def test_several_datasets_pool_into_one_data_yaml(tmp_path):
+    import yaml
+
+    from wastesort.perceive.train import combined_data_yaml
+
+    names = {0: "drink_can", 1: "food_can"}
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "data.yaml").write_text(yaml.safe_dump({"names": names}))
+    assert combined_data_yaml([tmp_path / "a"], tmp_path / "w") == tmp_path / "a" / "data.yaml"
+    pooled = yaml.safe_load(
+        combined_data_yaml([tmp_path / "a", tmp_path / "b"], tmp_path / "w").read_text()
+    )
+    assert pooled["train"] == [str(tmp_path / d / "images" / "train") for d in ("a", "b")]
+    assert pooled["names"] == names
+    (tmp_path / "b" / "data.yaml").write_text(yaml.safe_dump({"names": {0: "paper_cup"}}))
+    with pytest.raises(WastesortError, match="classes differ"):
+        combined_data_yaml([tmp_path / "a", tmp_path / "b"], tmp_path / "w")
+    with pytest.raises(WastesortError, match="c/data.yaml"):
+        combined_data_yaml([tmp_path / "a", tmp_path / "c"], tmp_path / "w")

@@ -122,6 +122,9 @@ def dataset(
     max_items: int = typer.Option(12, help="Most items in one arrangement (dense clutter)."),
     width: int = typer.Option(640),
     height: int = typer.Option(480),
+    sensor_effects: bool = typer.Option(
+        True, help="Blur, noise, exposure, JPEG and other backgrounds on a share of the images."
+    ),
 ) -> None:
     """Render labelled, domain-randomised detection data; rerun to finish an interrupted run."""
     from rich.progress import Progress
@@ -129,8 +132,9 @@ def dataset(
     from wastesort.dataset.generate import DatasetSpec, generate
 
     spec = DatasetSpec(
-        out, images, seed, tuple(station), max_items=max_items, width=width, height=height
-    )
+        out, images, seed, tuple(station), max_items=max_items, width=width, height=height,
+        sensor_effects=sensor_effects,
+    )  # fmt: skip
     spec.validate()
     with Progress(console=console) as bar:
         task = bar.add_task("rendering", total=images)
@@ -146,7 +150,9 @@ DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "garbagenet-yol
 @app.command()
 @user_errors
 def train(
-    data: Path = typer.Option(..., help="Dataset folder made by `wastesort dataset`."),
+    data: list[Path] = typer.Option(
+        ..., help="Dataset folder made by `wastesort dataset`; repeat to pool several."
+    ),
     out: Path = typer.Option(DEFAULT_MODEL, help="ONNX file to write."),
     epochs: int = typer.Option(60),
     imgsz: int = typer.Option(320, help="Network input size (multiple of 32)."),

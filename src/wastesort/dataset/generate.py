@@ -23,6 +23,7 @@ from wastesort.sense.camera import RGBDCamera
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
+from . import sensor_effects
 from .formats import image_annotations, split_of
 
 SENSOR_CAMERAS = {
@@ -42,6 +43,7 @@ class DatasetSpec:
     max_items: int = 12
     width: int = 640
     height: int = 480
+    sensor_effects: bool = True  # blur, noise, exposure, JPEG, other backgrounds on some images
 
     def validate(self) -> None:
         if self.images < 1:
@@ -152,21 +154,26 @@ def render_job(spec: DatasetSpec, job: SceneJob) -> int:
             # Finished images are kept; the scene is still replayed so later ones come out the same.
             if not (spec.out / "ann" / f"{name}.json").is_file():
                 frame = cam.capture(st.scene.data, st.scene.geom_item)
-                _write(spec, name, split_of(i), frame, st.scene.items)
+                rgb = frame.rgb
+                if spec.sensor_effects:  # its own stream: the scene's arrangements stay the same
+                    rgb = sensor_effects.apply(
+                        rgb, frame.seg, np.random.default_rng([spec.seed, i])
+                    )
+                _write(spec, name, split_of(i), rgb, frame.seg, st.scene.items)
             i += 1
     for cam in cams:
         cam.close()
     return job.n_images
 
 
-def _write(spec: DatasetSpec, name: str, split: str, frame, items) -> None:
+def _write(spec: DatasetSpec, name: str, split: str, rgb, seg, items) -> None:
     img = spec.out / "images" / split / f"{name}.png"
     lbl = spec.out / "labels" / split / f"{name}.txt"
     ann = spec.out / "ann" / f"{name}.json"
     for p in (img, lbl, ann):
         p.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(img, frame.rgb)
-    record = image_annotations(frame.seg, [it.kind for it in items], f"images/{split}/{name}.png")
+    iio.imwrite(img, rgb)
+    record = image_annotations(seg, [it.kind for it in items], f"images/{split}/{name}.png")
     lbl.write_text("".join(line + "\n" for line in record["yolo"]))
     # The annotation file is written last: its presence marks the image as complete.
     ann.write_text(json.dumps({k: v for k, v in record.items() if k != "yolo"}))

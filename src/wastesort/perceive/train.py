@@ -39,8 +39,34 @@ def _offline_ultralytics(workdir: Path) -> None:
             shutil.copy(font, cfg / name)
 
 
+def combined_data_yaml(sets: list[Path], workdir: Path) -> Path:
+    """One data.yaml over several `wastesort dataset` folders (their splits pooled), so a new
+    set adds to the old one instead of replacing it."""
+    for d in sets:
+        if not (d / "data.yaml").is_file():
+            raise WastesortError(
+                f"{d / 'data.yaml'}: not found; make the set with `wastesort dataset`"
+            )
+    if len(sets) == 1:
+        return sets[0] / "data.yaml"
+    import yaml
+
+    first = yaml.safe_load((sets[0] / "data.yaml").read_text())
+    for d in sets[1:]:
+        if yaml.safe_load((d / "data.yaml").read_text())["names"] != first["names"]:
+            raise WastesortError(f"{d / 'data.yaml'}: its classes differ from {sets[0]}'s")
+    pooled = {
+        split: [str((d / "images" / split).resolve()) for d in sets]
+        for split in ("train", "val", "test")
+    }
+    workdir.mkdir(parents=True, exist_ok=True)
+    out = workdir / "data.yaml"
+    out.write_text(yaml.safe_dump(pooled | {"names": first["names"]}, sort_keys=False))
+    return out
+
+
 def train(
-    data: Path,
+    data: Path | list[Path],
     out: Path,
     epochs: int,
     imgsz: int = 320,
@@ -51,10 +77,9 @@ def train(
     hours: float | None = None,
 ) -> TrainResult:
     """`hours` caps the wall time; Ultralytics then fits its learning-rate schedule to it.
-    `model` is an architecture yaml (from scratch) or one of our own .pt checkpoints."""
-    data_yaml = data / "data.yaml"
-    if not data_yaml.is_file():
-        raise WastesortError(f"{data_yaml}: not found; make the set with `wastesort dataset`")
+    `model` is an architecture yaml (from scratch) or one of our own .pt checkpoints; `data`
+    one dataset folder or several, pooled."""
+    data_yaml = combined_data_yaml([data] if isinstance(data, Path) else list(data), workdir)
     if epochs < 1:
         raise ConfigError("epochs", f"must be >= 1, got {epochs}")
     if imgsz % 32:
