@@ -120,6 +120,9 @@ def dataset(
     seed: int = typer.Option(0, help="Seeds every scene; use a new one for a fresh test set."),
     workers: int = typer.Option(2, help="Processes rendering in parallel."),
     max_items: int = typer.Option(12, help="Most items in one arrangement (dense clutter)."),
+    frames_per_scene: int = typer.Option(
+        6, help="Arrangements rendered per scene build; fewer gives more item looks per image."
+    ),
     width: int = typer.Option(640),
     height: int = typer.Option(480),
     sensor_effects: bool = typer.Option(
@@ -133,7 +136,7 @@ def dataset(
 
     spec = DatasetSpec(
         out, images, seed, tuple(station), max_items=max_items, width=width, height=height,
-        sensor_effects=sensor_effects,
+        sensor_effects=sensor_effects, frames_per_scene=frames_per_scene,
     )  # fmt: skip
     spec.validate()
     with Progress(console=console) as bar:

@@ -53,6 +53,8 @@ class DatasetSpec:
                 raise ConfigError(
                     "station", f"unknown station {s!r}; known: {', '.join(SENSOR_CAMERAS)}"
                 )
+        if self.frames_per_scene < 1:
+            raise ConfigError("frames_per_scene", f"must be >= 1, got {self.frames_per_scene}")
         if self.max_items < 1:
             raise ConfigError("max_items", f"must be >= 1, got {self.max_items}")
 
