@@ -44,6 +44,21 @@ def test_conveyor_carries_items_at_belt_speed(speed, seconds):
     np.testing.assert_allclose(v, speed, rtol=0.10)
 
 
+def test_belt_surface_covers_the_visible_belt_at_every_slide_position():
+    # An end left bare before a wrap let items fall in front of the belt box; the wrap then
+    # moved the box into them and the belt stalled.
+    layout = small("conveyor", items=1, items_on_belt=0)
+    st = stations.build("conveyor", layout, seed=0)
+    m, d = st.scene.model, st.scene.data
+    g = m.geom("belt/surface")
+    for q in np.linspace(0.0, st.belt.period, 11)[:-1]:
+        d.joint(st.belt.joint).qpos[0] = q
+        mujoco.mj_forward(m, d)
+        x, half = d.geom_xpos[g.id][0], g.size[0]
+        assert x - half <= -layout.belt_length / 2 + 1e-9
+        assert x + half >= layout.belt_length / 2 - 1e-9
+
+
 def test_belt_wrap_is_invisible_to_the_camera():
     st = stations.build("conveyor", small("conveyor", items=1, items_on_belt=0), seed=0)
     m, d = st.scene.model, st.scene.data

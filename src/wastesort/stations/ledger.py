@@ -23,6 +23,7 @@ from pathlib import Path
 
 FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual", "off_belt")
 REST_SPEED = 0.03  # m/s: slower than this, an item has come to rest
+WATCH_S = 0.05  # how often the run calls `Ledger.watch`, in simulated seconds
 FLIGHT_MOST_S = 6.0  # an item released this long ago and still not at rest in a bin: missed
 
 
@@ -74,6 +75,7 @@ class Ledger:
         self.current: dict[int, Lot] = {}  # item id → its lot now in play
         self.loose: list[Lot] = []  # released or dropped, not yet at rest
         self._fed = self._passed = self._sweeps = 0
+        self.belt_slow_s = 0.0  # sim time the belt ran below 80 % of its command: a jam
         self.sorting_bins = [b for b in station.scene.bins if b is not station.catch_bin]
         self.bin_names = {b.bin.value for b in self.sorting_bins}
         self.sync()
@@ -117,10 +119,13 @@ class Ledger:
         self.loose.append(lot)
 
     def watch(self) -> None:
-        """Settle the fates of loose items that have come to rest (call every few steps)."""
+        """Settle the fates of loose items that have come to rest (call every WATCH_S)."""
         sc, st = self.st.scene, self.st
         m, d = sc.model, sc.data
         self._sweeps += 1
+        v_belt = float(d.joint(st.belt.joint).qvel[0])
+        if v_belt < 0.8 * st.layout.belt_speed:
+            self.belt_slow_s += WATCH_S
         if self._sweeps % 20 == 0:  # once a second: the floor beside the belt
             for lot in list(self.current.values()):
                 if lot.fate is None and lot not in self.loose:

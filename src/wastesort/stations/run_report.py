@@ -77,6 +77,7 @@ def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
         "sort_accuracy": fraction(c["sorted"], landed),
         "purity_by_bin": ledger.purity_by_bin(),
         "idle_seconds": round(stats["idle_s"], 2),
+        "belt_slow_seconds": round(ledger.belt_slow_s, 2),  # ground truth: should be 0
     }
 
 

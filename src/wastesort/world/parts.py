@@ -172,7 +172,7 @@ def add_belt(
     thick = 0.04
     frame_rgba = (0.35, 0.37, 0.4, 1)
     w = spec.worldbody
-    # Support frame under the belt and low side rails: static, collide with items falling off.
+    # Support frame under the belt and low side guards: static, collide with items falling off.
     add_box(
         w,
         "belt_frame",
@@ -180,21 +180,29 @@ def add_belt(
         (0, y_center, (top_z - thick) / 2),
         frame_rgba,
     )
+    # Guards stand clear of the belt by a few mm and are slippery, as real ones (UHMW strips)
+    # are: an item pressed into a corner of guard and belt wedged there and stalled the belt.
+    gap = 0.005
     for side in (-1, 1):
         add_box(
             w,
             f"belt_rail{side:+d}",
-            (length, 0.03, 0.06),
-            (0, y_center + side * (width / 2 + 0.015), top_z + 0.02),
+            (length, 0.03, 0.05 - gap),  # from `gap` above the belt to 5 cm
+            (0, y_center + side * (width / 2 + 0.015), top_z + gap + (0.05 - gap) / 2),
             frame_rgba,
+            friction=[0.1, 0.005, 0.0001],
         )
     body = w.add_body(name="belt", pos=[0, y_center, top_z - thick / 2])
     body.add_joint(name="belt/slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=0.0)
+    # Offset upstream by half a period so that the box covers the visible belt at every slide
+    # position in [0, period): centred, its upstream end left the last quarter-period bare
+    # before each wrap, items dropped there fell in front of it, and the wrap then moved the box
+    # into them, wedging them against the frame with forces that stalled the belt.
     add_box(
         body,
         "belt/surface",
         (length + period, width, thick),
-        (0, 0, 0),
+        (-period / 2, 0, 0),
         (1, 1, 1, 1),
         material=material,
         mass=8.0,
