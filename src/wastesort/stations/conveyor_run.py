@@ -2,7 +2,8 @@
 
 The state machine, each state logged as an event:
   look ×2 (Δt = 1 s) → belt speed → [look → choose → pick (meet the item where it will be) →
-  look → toss | place → look …], waiting beside the belt when nothing can be met.
+  look → toss | place → look …], choosing again from the same look after a miss, and waiting
+  beside the belt when nothing can be met.
 Perception is one overhead RGB-D frame: detector masks (or the simulator's), the chosen material
 classifier, back-projection onto the calibrated belt plane. Tracks carry each item's own
 velocity from consecutive looks, about two seconds apart: one as the arm lifts an item away,
@@ -32,7 +33,7 @@ from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
-from .ledger import EventLog, Ledger
+from .ledger import WATCH_S, EventLog, Ledger
 from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
 from .run_report import RunResult, cycle_times, summarize
@@ -135,15 +136,16 @@ class ConveyorRun:
         self.samples: list[float] = []  # along-belt velocities of items seen twice
         self.prev: Seen | None = None
         self._steps = 0
+        self._steps_per_watch = round(WATCH_S / st.scene.model.opt.timestep)
         self._progress = progress
         st.watchers.append(self._watch)
 
     def _watch(self) -> None:
         self._steps += 1
-        if self._steps % 25 == 0:  # every 0.05 s
+        if self._steps % self._steps_per_watch == 0:
             self.ledger.watch()
             if self._progress:
-                self._progress(0.05)
+                self._progress(WATCH_S)
 
     def look(self) -> Seen:
         """A look, its tracks given velocities from the previous look, the belt speed refined:
@@ -247,25 +249,31 @@ class ConveyorRun:
         return aim
 
     def step(self, now: Seen) -> Seen:
-        """Act on a look: pick and release one item, or idle a moment; then look again."""
+        """Act on a look: pick and release one item, or idle a moment; then look again. After
+        a miss the look still tells where the other items are (they ride at the belt's speed),
+        so the arm goes straight for the next one from where it is, without standing aside to
+        look again."""
         cfg, st = self.cfg, self.st
         st.run(cfg.latency_s)
-        usable, grasps = self.candidates(now)
-        tracks = [now.tracks[k] for k in usable]
-        pick_s = 1.2 * (1 + self.speed)  # down, close, lift (~1.1 s), with a margin
-        choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
-                        cfg.schedule, cfg.speed_fraction) if tracks else None  # fmt: skip
-        if choice is None:
-            self.log.add(self.d.time, "idle", tracks=len(tracks))
-            self.stand_aside()
-            st.run(0.25)
-            self.stats["idle_s"] += 0.25
-        else:
-            self.cycle(now, usable[choice.index], grasps[choice.index], choice)
+        while True:
+            usable, grasps = self.candidates(now)
+            tracks = [now.tracks[k] for k in usable]
+            pick_s = 1.2 * (1 + self.speed)  # down, close, lift (~1.1 s), with a margin
+            choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
+                            cfg.schedule, cfg.speed_fraction) if tracks else None  # fmt: skip
+            if choice is None:
+                self.log.add(self.d.time, "idle", tracks=len(tracks))
+                self.stand_aside()
+                st.run(0.25)
+                self.stats["idle_s"] += 0.25
+                break
+            if self.cycle(now, usable[choice.index], grasps[choice.index], choice):
+                break
         return self.look()
 
-    def cycle(self, now: Seen, k: int, grasp, choice) -> None:
-        """Pick the chosen item where it will be, then toss or place it."""
+    def cycle(self, now: Seen, k: int, grasp, choice) -> bool:
+        """Pick the chosen item where it will be, then toss or place it. False if the grasp
+        held nothing."""
         cfg, st, d, log, stats = self.cfg, self.st, self.d, self.log, self.stats
         track, item = now.tracks[k], now.items[k]
         lot = self.ledger.lot_of(item) if item >= 0 else None
@@ -310,8 +318,7 @@ class ConveyorRun:
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
             st.drive.gripper.open(d)
             self.misses.append(track)
-            self.stand_aside()
-            return
+            return False
         stats["grasps_succeeded"] += 1
         bin_name, kind = track.label, now.objects[k].kind
         log.add(d.time, "grasped", lot=lot.lot, label=kind, bin=bin_name)
@@ -348,10 +355,11 @@ class ConveyorRun:
             st.drive.gripper.open(d)
             stats["dropped"] += 1
             self.ledger.dropped(lot)
-            return
+            return True
         stats["released"] += 1
         log.add(d.time, "released", lot=lot.lot, target=site.name)
         self.ledger.released(lot, site.name, bin_name)
+        return True
 
     def finish(self, wall_s: float) -> RunResult:
         """Let what is in the air come down, then close the books."""
