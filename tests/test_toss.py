@@ -146,3 +146,26 @@ def test_a_real_toss_lands_in_its_bin(tmp_path):
     row = json.loads(out.read_text())
     assert row["landed_in"] == row["bin"] and np.hypot(*row["landing_error_m"]) < 0.1
     assert 0.0 < row["release_delay_s"] < 0.05  # the 2F-85 lets go within a few steps
+
+
+def test_the_bins_tosses_do_not_depend_on_where_the_arm_stands():
+    # They are cached per process: a search made mid-run must find what a fresh one finds.
+    import mujoco
+
+    from wastesort import stations
+    from wastesort.stations.throw import bin_target, plan_bin_tosses, toss_limits
+    from wastesort.toss.ballistics import ReleaseNoise
+    from wastesort.world.config_file import station_layout
+
+    st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
+    target = bin_target(st, st.scene.bins[1])
+
+    def book():
+        plans = plan_bin_tosses(st, target, toss_limits(st), ReleaseNoise(), keep=8)
+        return [(p.p_start_W.round(6).tolist(), round(p.theta, 6)) for p in plans]
+
+    at_ready = book()
+    d = st.scene.data
+    d.qpos[st.drive.state.qadr] = [-1.36, -1.44, 1.99, -0.7, -0.94, -0.99]  # as after a grasp
+    mujoco.mj_forward(st.scene.model, d)
+    assert at_ready and book() == at_ready

@@ -101,8 +101,11 @@ def plan_bin_tosses(
                 plans.append(plan)
     plans.sort(key=_likelier)
     feasible = []
+    # Checked from the ready pose, not from wherever the arm is: the result is cached for the
+    # process, and would otherwise depend on what the process ran before.
+    q_ready = np.asarray(station.layout.arm_ready, float)
     for p in plans:
-        if can_follow(station, p, limits, closing_in_tcp):
+        if can_follow(station, p, limits, closing_in_tcp, q_ready):
             feasible.append(p)
             if len(feasible) == keep:
                 break
@@ -135,9 +138,11 @@ def at_ratio(
     return sorted((p for p in out if p is not None), key=_likelier)
 
 
-def can_follow(station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0)) -> bool:
-    """Can the arm, from where it stands now, run this toss within its joint limits?"""
-    q0 = station.drive.state.q(station.scene.data)
+def can_follow(
+    station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0), q0=None
+) -> bool:
+    """Can the arm, from q0 (where it stands now if None), run this toss within its limits?"""
+    q0 = station.drive.state.q(station.scene.data) if q0 is None else q0
     swing = _swing(station.drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
     return not isinstance(swing, str)
 
