@@ -43,6 +43,7 @@ from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 PLACEMENTS = ("toss", "place")
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("center", "gpd")
+NEAR_A_MISS_M = 0.15  # a missed grasp may have pushed items this close to it
 
 
 @dataclass(frozen=True)
@@ -193,10 +194,11 @@ class ConveyorRun:
                      pairs=est.pairs if est else 0)  # fmt: skip
         return self._take(first, now)
 
-    def candidates(self, now: Seen) -> tuple[list[int], list]:
+    def candidates(self, now: Seen, fresh_misses=()) -> tuple[list[int], list]:
         """Tracks worth a grasp, and the best grasp on each: items of a bin the station has,
         not tried too often, with a grasp the planner finds; items of other bins ride on to the
-        end of the line, as on a real one."""
+        end of the line, as on a real one. Items near a miss made since `now` was seen are left
+        for the next look: the fingers may have pushed them off their tracks."""
         cfg, t = self.cfg, self.d.time
         self.misses = [m for m in self.misses if t - m.t_seen < 20.0]  # long gone by now
         usable, grasps = [], []
@@ -204,7 +206,10 @@ class ConveyorRun:
             p = tr.at(t, self.speed)
             # The robot's own memory of its misses, by where each missed item should be now.
             tried = sum(np.linalg.norm((m.at(t, self.speed) - p)[:2]) < 0.08 for m in self.misses)
-            if tr.label not in self.sites or tried >= cfg.max_tries:
+            pushed = any(
+                np.linalg.norm((m.at(t, self.speed) - p)[:2]) < NEAR_A_MISS_M for m in fresh_misses
+            )
+            if tr.label not in self.sites or tried >= cfg.max_tries or pushed:
                 continue
             others = [x.p_W for x in now.objects if x is not o]
             cons = GraspConstraints(support=self.eyes.settings.support,
@@ -255,8 +260,9 @@ class ConveyorRun:
         look again."""
         cfg, st = self.cfg, self.st
         st.run(cfg.latency_s)
+        since = len(self.misses)
         while True:
-            usable, grasps = self.candidates(now)
+            usable, grasps = self.candidates(now, self.misses[since:])
             tracks = [now.tracks[k] for k in usable]
             pick_s = 1.2 * (1 + self.speed)  # down, close, lift (~1.1 s), with a margin
             choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
