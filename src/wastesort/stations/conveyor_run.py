@@ -260,9 +260,9 @@ class ConveyorRun:
         look again."""
         cfg, st = self.cfg, self.st
         st.run(cfg.latency_s)
-        since = len(self.misses)
+        fresh_misses = []
         while True:
-            usable, grasps = self.candidates(now, self.misses[since:])
+            usable, grasps = self.candidates(now, fresh_misses)
             tracks = [now.tracks[k] for k in usable]
             pick_s = 1.2 * (1 + self.speed)  # down, close, lift (~1.1 s), with a margin
             choice = choose(st, self.hand, tracks, grasps, self.speed, cfg.window_x, pick_s,
@@ -275,6 +275,7 @@ class ConveyorRun:
                 break
             if self.cycle(now, usable[choice.index], grasps[choice.index], choice):
                 break
+            fresh_misses.append(now.tracks[usable[choice.index]])
         return self.look()
 
     def cycle(self, now: Seen, k: int, grasp, choice) -> bool:
