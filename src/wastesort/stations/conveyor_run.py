@@ -66,9 +66,8 @@ class RunConfig:
     max_tries: int = 2  # grasps per item before it is let pass
     close_s: float = 0.3  # dwell over the item while the fingers close on it
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
-    tool: ToolMoves = ToolMoves(
-        0.5, 4.0, 60.0, 0.05
-    )  # twice the static picks' speed: ~0.4 s a line
+    # Twice the static picks' tool speed: about 0.4 s a line.
+    tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     vlm: VlmSettings = field(default_factory=VlmSettings)
 
@@ -201,14 +200,14 @@ class ConveyorRun:
         for the next look: the fingers may have pushed them off their tracks."""
         cfg, t = self.cfg, self.d.time
         self.misses = [m for m in self.misses if t - m.t_seen < 20.0]  # long gone by now
+        # The robot's own memory of its misses, by where each missed item should be now.
+        missed_now = [m.at(t, self.speed)[:2] for m in self.misses]
+        fresh_now = [m.at(t, self.speed)[:2] for m in fresh_misses]
         usable, grasps = [], []
         for k, (tr, o) in enumerate(zip(now.tracks, now.objects)):
-            p = tr.at(t, self.speed)
-            # The robot's own memory of its misses, by where each missed item should be now.
-            tried = sum(np.linalg.norm((m.at(t, self.speed) - p)[:2]) < 0.08 for m in self.misses)
-            pushed = any(
-                np.linalg.norm((m.at(t, self.speed) - p)[:2]) < NEAR_A_MISS_M for m in fresh_misses
-            )
+            p = tr.at(t, self.speed)[:2]
+            tried = sum(np.linalg.norm(q - p) < 0.08 for q in missed_now)
+            pushed = any(np.linalg.norm(q - p) < NEAR_A_MISS_M for q in fresh_now)
             if tr.label not in self.sites or tried >= cfg.max_tries or pushed:
                 continue
             others = [x.p_W for x in now.objects if x is not o]
