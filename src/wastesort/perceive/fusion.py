@@ -31,6 +31,7 @@ class Observation:
     p_W: np.ndarray = field(repr=False)  # (N, 3) its cleaned cloud
     label: MaterialLabel
     mask: np.ndarray | None = field(default=None, repr=False)  # (H, W) bool in that camera
+    occluded: float = 0.0  # share of the mask's outline hidden by nearer things (`occlusion`)
 
     @property
     def centroid_W(self) -> np.ndarray:
@@ -48,6 +49,11 @@ class FusedObject:
     views: tuple[Observation, ...] = field(repr=False)
     tie: bool = False
     disagreement: bool = False  # some view voted for another material
+
+    @property
+    def occluded(self) -> float:
+        """The least hidden view's share: one view that sees the whole object is enough."""
+        return min((o.occluded for o in self.views), default=0.0)
 
     @property
     def kind(self) -> str | None:

@@ -21,6 +21,7 @@ from wastesort.world.taxonomy import Bin, Material
 from .classify import MaterialClassifier
 from .detector import Detector
 from .fusion import FusedObject, Observation, fuse
+from .occlusion import occluded_fraction
 from .oracle import GroundTruthMasks
 
 
@@ -108,7 +109,8 @@ def perceive(
         for d, label in zip(dets, classifier.labels(f, dets)):
             p_W = observe(f, d.mask, plane, settings)
             if len(p_W) >= settings.min_points:
-                observations.append(Observation(f.camera, p_W, label, d.mask))
+                hidden = occluded_fraction(f.depth, d.mask)
+                observations.append(Observation(f.camera, p_W, label, d.mask, hidden))
     t2 = time.perf_counter()
 
     objects = fuse(observations, planes[0] if planes else None, settings.radius_m, settings.voxel_m)
