@@ -243,3 +243,20 @@ def test_a_move_that_trips_ruckigs_step_one_is_still_planned():
     assert r.ok, r.reason
     q_end = r.trajectory.at(r.trajectory.duration)[0]
     assert np.allclose(q_end, q1, atol=1e-9) and 0.2 < r.trajectory.duration < 1.0
+
+
+def test_joint_move_stretched_to_a_minimum_duration_arrives_then_with_its_goal_velocity():
+    q0, q1, qd1 = np.zeros(6), np.full(6, 0.5), np.full(6, 0.2)
+    fastest = plan_joint_move(q0, q1, UR5E, qd_goal=qd1)
+    assert fastest.ok, fastest.reason
+    T = fastest.trajectory.duration + 0.7
+    res = plan_joint_move(q0, q1, UR5E, qd_goal=qd1, min_duration=T)
+    assert res.ok, res.reason
+    assert res.trajectory.duration == pytest.approx(T, abs=1e-6)
+    q, qd = res.trajectory.at(T)[:2]
+    np.testing.assert_allclose(q, q1, atol=TOL)
+    np.testing.assert_allclose(qd, qd1, atol=TOL)
+    _assert_within(res.trajectory, UR5E)
+    # A minimum below the optimum changes nothing.
+    short = plan_joint_move(q0, q1, UR5E, qd_goal=qd1, min_duration=0.01)
+    assert short.trajectory.duration == pytest.approx(fastest.trajectory.duration, abs=1e-9)

@@ -111,9 +111,14 @@ class JointTrajectory:
         return t, Q, QD, QDD
 
 
-def _ruckig_leg(otg, lim: JointLimits, q0, qd0, q1, qd1) -> tuple[ruckig.Trajectory | None, str]:
-    """Time-optimal leg from (q0, qd0, 0) to (q1, qd1, 0); None and a reason if it can't be had."""
+def _ruckig_leg(
+    otg, lim: JointLimits, q0, qd0, q1, qd1, min_duration: float | None = None
+) -> tuple[ruckig.Trajectory | None, str]:
+    """Time-optimal leg from (q0, qd0, 0) to (q1, qd1, 0), stretched to `min_duration` if it
+    would be shorter; None and a reason if it can't be had."""
     inp = ruckig.InputParameter(lim.n)
+    if min_duration is not None:
+        inp.minimum_duration = float(min_duration)
     inp.current_position, inp.current_velocity = list(map(float, q0)), list(map(float, qd0))
     inp.target_position, inp.target_velocity = list(map(float, q1)), list(map(float, qd1))
     inp.max_velocity, inp.max_acceleration = list(lim.v_max), list(lim.a_max)
@@ -149,9 +154,16 @@ def ramp_distance(v, a_max: float, j_max: float) -> np.ndarray:
 
 
 def plan_joint_move(
-    q_start, q_goal, limits: JointLimits, speed_fraction: float = 1.0, qd_start=None, qd_goal=None
+    q_start,
+    q_goal,
+    limits: JointLimits,
+    speed_fraction: float = 1.0,
+    qd_start=None,
+    qd_goal=None,
+    min_duration: float | None = None,
 ) -> PlanResult:
-    """move_p: the time-optimal jerk-limited joint move from q_start to q_goal.
+    """move_p: the time-optimal jerk-limited joint move from q_start to q_goal, or one that
+    takes `min_duration` where the optimum would arrive sooner (to meet something on time).
 
     Runs under `limits.scaled(speed_fraction)`; start and goal velocities default to rest and
     must lie within the scaled velocity limits.
@@ -167,7 +179,9 @@ def plan_joint_move(
     )
     if reason:
         return _fail(reason)
-    seg, reason = _ruckig_leg(ruckig.Ruckig(lim.n), lim, q_start, qd_start, q_goal, qd_goal)
+    seg, reason = _ruckig_leg(
+        ruckig.Ruckig(lim.n), lim, q_start, qd_start, q_goal, qd_goal, min_duration
+    )
     return PlanResult(True, "", JointTrajectory([seg])) if seg else _fail(reason)
 
 
