@@ -14,7 +14,7 @@ from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.sense.snapshot import capture_all
 from wastesort.stations.calibration import support_plane
-from wastesort.stations.pick import pick_moving
+from wastesort.stations.pick import pick_moving, same_branch, solve_in_branch
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -42,3 +42,23 @@ def test_an_item_on_the_moving_belt_is_picked_where_it_has_got_to(seed):
     assert out.reached and out.held_body == sc.item_body[item], out.reason
     # It was carried on a good way between being seen and being held: the arm followed it.
     assert sc.p_W(item)[0] - p_seen[0] > 0.3
+
+
+def test_a_folded_arm_with_its_elbow_out_over_the_belt_is_not_taken_as_the_ready_branch():
+    st = stations.build("conveyor", station_layout("conveyor"), 0)
+    ready = np.asarray(st.layout.arm_ready)
+    assert same_branch(st.drive, ready, ready)
+    # IK found this pre-grasp over an item near the base; its forearm swept the items on the
+    # belt: shoulder and elbow signs as in the ready pose, but the elbow low and out in front.
+    folded = np.array([-4.09, -2.82, 1.39, -0.09, -1.57, -2.28])
+    p_elbow = st.drive.ik.joint_anchors_W(folded)[2]
+    assert p_elbow[2] < st.belt.top_z + 0.35 and p_elbow[1] > st.belt.y_center - st.belt.width / 2
+    assert not same_branch(st.drive, folded, ready)
+    # IK from the folded pose to a pre-grasp over the belt's near side folds again; asked for
+    # the ready branch it comes back with the elbow high behind the wrist.
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = np.diag([1.0, -1.0, -1.0]), [-0.04, 0.29, 1.0]
+    assert not same_branch(st.drive, st.drive.ik.solve(X, folded).q, ready)
+    ik = solve_in_branch(st.drive, X, folded, ready)
+    assert ik is not None and same_branch(st.drive, ik.q, ready)
+    assert st.drive.ik.joint_anchors_W(ik.q)[2][2] > p_elbow[2] + 0.2

@@ -71,6 +71,12 @@ class ArmIK:
             self.unit.tcp_site, "site"
         ).as_matrix()
 
+    def joint_anchors_W(self, q: np.ndarray) -> np.ndarray:
+        """(n, 3) where each arm joint's axis is anchored in W for joint angles q."""
+        self.fk(q)
+        ids = [self.model.joint(j).id for j in self.unit.joints]
+        return self.configuration.data.xanchor[ids].copy()
+
     def solve(
         self,
         X_WG: np.ndarray,

@@ -17,6 +17,7 @@ from wastesort.motion.trajectory import PlanResult, plan_joint_move
 from .stage import run_for
 
 UNREACHABLE = "pre-grasp pose unreachable"
+NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
 PRE_GRASP_M = 0.10  # back along the approach, where the straight-in move starts
 SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper's choice)
 
@@ -65,11 +66,18 @@ def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06)) -> PlanResul
     return plan
 
 
-def same_branch(q: np.ndarray, q_ref) -> bool:
-    """Shoulder and elbow (joints 1 and 2) bent the way they are in q_ref. From where a toss
-    ended, IK can settle in the elbow-down branch, which sweeps the upper arm through the belt."""
+def same_branch(drive, q: np.ndarray, q_ref) -> bool:
+    """Shoulder and elbow (joints 1 and 2) bent the way they are in q_ref, and the elbow, seen
+    from above, no farther out from the shoulder than the wrist. From where a toss ended, IK can
+    settle in the elbow-down branch, which sweeps the upper arm through the belt; or, for items
+    near the base, fold the arm with its elbow out over the belt at the items' height."""
     q_ref = np.asarray(q_ref, float)
-    return bool(np.all(np.sign(q[1:3]) == np.sign(q_ref[1:3])))
+    if not np.all(np.sign(q[1:3]) == np.sign(q_ref[1:3])):
+        return False
+    p_shoulder, p_elbow, p_wrist = drive.ik.joint_anchors_W(q)[1:4]
+    out = (p_wrist - p_shoulder)[:2]
+    reach = float(np.linalg.norm(out))
+    return bool((p_elbow - p_shoulder)[:2] @ out <= reach * reach)
 
 
 def solve_in_branch(drive, X: np.ndarray, q0: np.ndarray, q_ref=None):
@@ -77,7 +85,7 @@ def solve_in_branch(drive, X: np.ndarray, q0: np.ndarray, q_ref=None):
     seeds = [q0] if q_ref is None else [q0, np.asarray(q_ref, float)]
     for seed in seeds:
         ik = drive.ik.solve(X, seed)
-        if ik.ok and (q_ref is None or same_branch(ik.q, q_ref)):
+        if ik.ok and (q_ref is None or same_branch(drive, ik.q, q_ref)):
             return ik
     return None
 
@@ -145,7 +153,7 @@ def pick_moving(
 ) -> PickOutcome:
     """Pick an item that rides the belt: `grasp` was planned on it as seen at `t_seen`. The arm
     meets it at the pre-grasp, arriving with the belt's velocity (the meeting time found by
-    fixed-point iteration on the joint move's duration), then goes down, closes and lifts in the
+    iteration on the joint move's duration), then goes down, closes and lifts in the
     frame the belt carries, braking that frame to rest during the lift. With
     `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way, so
     that `close_s` can be a fraction of a full stroke's time."""
@@ -154,8 +162,11 @@ def pick_moving(
     q0 = drive.state.q(d)
     if preshape_margin_m is not None:
         drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
+    # The meeting time: each try plans the move to where the item will be at t_meet, stretched
+    # to arrive no sooner. t_meet only grows, so a move whose time jumps with the grasp's pose
+    # (the wrist's two finger orders) cannot make it oscillate and arrive off time.
     t_meet, plan = d.time, None
-    for _ in range(6):
+    for _ in range(8):
         X_WG = grasp.X_WG.copy()
         X_WG[:3, 3] += e * v_belt * (t_meet - t_seen)
         best = pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
@@ -167,16 +178,17 @@ def pick_moving(
         )
         if not down.ok:
             return PickOutcome(False, None, down.reason)
-        qd_goal = down.trajectory.at(0.0)[1]
-        plan = plan_joint_move(
-            q0, down.trajectory.at(0.0)[0], drive.servo.limits, speed_fraction, qd_goal=qd_goal
-        )
+        q_pre, qd_pre = down.trajectory.at(0.0)[:2]
+        plan = plan_joint_move(q0, q_pre, drive.servo.limits, speed_fraction, qd_goal=qd_pre,
+                               min_duration=t_meet - d.time)  # fmt: skip
         if not plan.ok:
             return PickOutcome(False, None, plan.reason)
         t_next = d.time + plan.trajectory.duration
-        if abs(t_next - t_meet) < 2e-3:
+        if t_next - t_meet < 2e-3:
             break
         t_meet = t_next
+    else:
+        return PickOutcome(False, None, NO_MEETING)
     follow(station, plan, settle_s=0.0)
     follow(station, down, settle_s=0.0)
     return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt, tool)
