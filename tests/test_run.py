@@ -80,6 +80,7 @@ def test_a_run_is_the_same_for_the_same_seed():
         (["--belt-speed", "3"], "belt_speed"),
         (["--model", "no_such.onnx"], "no_such.onnx"),
         (["--schedule", "random"], "schedule"),
+        (["--item-velocity", "guess"], "item_velocity"),
     ],
 )
 def test_bad_run_settings_get_one_line_naming_the_field(args, field):

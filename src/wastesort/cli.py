@@ -371,6 +371,9 @@ def run_station(
     ),
     picker: str = typer.Option("center", help="center (2D, the paper's) | gpd"),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
+    item_velocity: str = typer.Option(
+        "belt", help="What carries a track between looks: belt (its speed) | own (each item's)."
+    ),
     seed: int = typer.Option(0),
     residual: bool = typer.Option(True, help="Correct each kind's toss by the shipped residual."),
     out: Path | None = typer.Option(None, help="Folder for summary, events, plots (and video)."),
@@ -391,7 +394,7 @@ def run_station(
         raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
     cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks, picker,
-                    schedule, seed, residual, vlm=vlm)  # fmt: skip
+                    schedule, seed, residual, vlm=vlm, item_velocity=item_velocity)  # fmt: skip
     cfg.validate()
     if masks == "model":
         from wastesort.perceive.detector import Detector
@@ -626,6 +629,7 @@ def bench_run(
     classifier: str = typer.Option("detector", help="detector | oracle"),
     picker: str = typer.Option("center", help="center | gpd"),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
+    item_velocity: str = typer.Option("belt", help="belt | own"),
     model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -641,7 +645,7 @@ def bench_run(
         )
     cfg = RunConfig(
         minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
-        masks=masks, picker=picker, schedule=schedule,
+        masks=masks, picker=picker, schedule=schedule, item_velocity=item_velocity,
     )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()

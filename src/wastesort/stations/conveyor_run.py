@@ -15,7 +15,7 @@ ended and picks again from where its toss ended: there is no home pose in the cy
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,7 @@ from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 PLACEMENTS = ("toss", "place")
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("center", "gpd")
+ITEM_VELOCITIES = ("belt", "own")
 NEAR_A_MISS_M = 0.15  # a missed grasp may have pushed items this close to it
 
 
@@ -69,6 +70,10 @@ class RunConfig:
     # Twice the static picks' tool speed: about 0.4 s a line.
     tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
+    # What carries a track on between looks: the belt's speed (a median over many items), or
+    # each item's own move between two looks, which a centre off by a cm in either skews.
+    item_velocity: str = "belt"
+    max_occluded: float = 0.25  # share of an item's outline hidden; more, and it waits a look
     vlm: VlmSettings = field(default_factory=VlmSettings)
 
     def validate(self) -> None:
@@ -78,6 +83,7 @@ class RunConfig:
             ("masks", self.masks, ("model", "truth")),
             ("picker", self.picker, PICKERS),
             ("schedule", self.schedule, SCHEDULES),
+            ("item_velocity", self.item_velocity, ITEM_VELOCITIES),
         ):
             if value not in known:
                 raise ConfigError(name, f"unknown {value!r}; known: {', '.join(known)}")
@@ -87,6 +93,8 @@ class RunConfig:
             raise ConfigError("items", f"must be >= 1, got {self.items}")
         if not 0 < self.belt_speed <= 0.6:
             raise ConfigError("belt_speed", f"must be in (0, 0.6] m/s, got {self.belt_speed}")
+        if not 0 <= self.max_occluded <= 1:
+            raise ConfigError("max_occluded", f"must be in [0, 1], got {self.max_occluded}")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
         if self.feed_rate < 0:
@@ -166,6 +174,8 @@ class ConveyorRun:
         ]  # fmt: skip
         if len(self.samples) >= 3:
             self.speed = float(np.median(self.samples[-30:]))
+        if self.cfg.item_velocity == "belt":
+            now.tracks = [replace(t, v_W=None) for t in now.tracks]
         self.prev = now
         for item in now.items:
             if item >= 0:
@@ -195,9 +205,9 @@ class ConveyorRun:
 
     def candidates(self, now: Seen, fresh_misses=()) -> tuple[list[int], list]:
         """Tracks worth a grasp, and the best grasp on each: items of a bin the station has,
-        not tried too often, with a grasp the planner finds; items of other bins ride on to the
-        end of the line, as on a real one. Items near a miss made since `now` was seen are left
-        for the next look: the fingers may have pushed them off their tracks."""
+        not tried too often, in full view, with a grasp the planner finds; items of other bins
+        ride on to the end of the line, as on a real one. Items near a miss made since `now` was
+        seen are left for the next look: the fingers may have pushed them off their tracks."""
         cfg, t = self.cfg, self.d.time
         self.misses = [m for m in self.misses if t - m.t_seen < 20.0]  # long gone by now
         # The robot's own memory of its misses, by where each missed item should be now.
@@ -208,7 +218,8 @@ class ConveyorRun:
             p = tr.at(t, self.speed)[:2]
             tried = sum(np.linalg.norm(q - p) < 0.08 for q in missed_now)
             pushed = any(np.linalg.norm(q - p) < NEAR_A_MISS_M for q in fresh_now)
-            if tr.label not in self.sites or tried >= cfg.max_tries or pushed:
+            hidden = o.occluded > cfg.max_occluded  # its centre is the visible part's
+            if tr.label not in self.sites or tried >= cfg.max_tries or pushed or hidden:
                 continue
             others = [x.p_W for x in now.objects if x is not o]
             cons = GraspConstraints(support=self.eyes.settings.support,
