@@ -14,6 +14,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+# More than this share of the outline hidden, and a view's centre and extent are not the object's:
+# on the conveyor, 7 of 8 grasps on such items missed against 1 in 6 on the rest (four 2-minute
+# episodes, seeds 7000-7003).
+MAX_OCCLUDED = 0.25
+
 
 def occluded_fraction(
     depth: np.ndarray, mask: np.ndarray, reach_px: int = 3, margin_m: float = 0.02

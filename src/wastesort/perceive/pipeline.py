@@ -21,7 +21,7 @@ from wastesort.world.taxonomy import Bin, Material
 from .classify import MaterialClassifier
 from .detector import Detector
 from .fusion import FusedObject, Observation, fuse
-from .occlusion import occluded_fraction
+from .occlusion import MAX_OCCLUDED, occluded_fraction
 from .oracle import GroundTruthMasks
 
 
@@ -136,10 +136,16 @@ class NearestObject:
     object: FusedObject
 
 
-def nearest_object(objects: list[FusedObject], p_W_robot: np.ndarray) -> NearestObject | None:
+def nearest_object(
+    objects: list[FusedObject], p_W_robot: np.ndarray, max_occluded: float = MAX_OCCLUDED
+) -> NearestObject | None:
+    """The object nearest the robot among those in full view (no more than `max_occluded` of
+    the outline hidden in the best view), or among all where none is: a heap is cleared from
+    the top, since a hidden object's cloud misplaces its grasp."""
     if not objects:
         return None
-    dist = [float(np.linalg.norm((o.p_WO - p_W_robot)[:2])) for o in objects]
+    in_view = [o for o in objects if o.occluded <= max_occluded] or objects
+    dist = [float(np.linalg.norm((o.p_WO - p_W_robot)[:2])) for o in in_view]
     i = int(np.argmin(dist))
-    o = objects[i]
+    o = in_view[i]
     return NearestObject(o.p_WO, dist[i], o.p_W, o.material, o.bin, o)

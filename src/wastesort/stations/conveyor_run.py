@@ -26,6 +26,7 @@ from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import plan
 from wastesort.motion.trajectory import plan_joint_move
+from wastesort.perceive.occlusion import MAX_OCCLUDED
 from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocities
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.toss.ballistics import ReleaseNoise
@@ -73,7 +74,7 @@ class RunConfig:
     # What carries a track on between looks: the belt's speed (a median over many items), or
     # each item's own move between two looks, which a centre off by a cm in either skews.
     item_velocity: str = "belt"
-    max_occluded: float = 0.25  # share of an item's outline hidden; more, and it waits a look
+    max_occluded: float = MAX_OCCLUDED  # share of an item's outline hidden; more: it waits a look
     vlm: VlmSettings = field(default_factory=VlmSettings)
 
     def validate(self) -> None:
