@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 # More than this share of the outline hidden, and a view's centre and extent are not the object's:
-# on the conveyor, 7 of 8 grasps on such items missed against 1 in 6 on the rest (four 2-minute
+# on the conveyor, 8 of 9 grasps on such items missed against 15 of 103 on the rest (four 2-minute
 # episodes, seeds 7000-7003).
 MAX_OCCLUDED = 0.25
 

@@ -19,6 +19,7 @@ from .stage import run_for
 UNREACHABLE = "pre-grasp pose unreachable"
 NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
 PRE_GRASP_M = 0.10  # back along the approach, where the straight-in move starts
+FOREARM_CLIMB_M = 0.2  # how far above the elbow the wrist may stand
 SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper's choice)
 
 
@@ -67,17 +68,16 @@ def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06)) -> PlanResul
 
 
 def same_branch(drive, q: np.ndarray, q_ref) -> bool:
-    """Shoulder and elbow (joints 1 and 2) bent the way they are in q_ref, and the elbow, seen
-    from above, no farther out from the shoulder than the wrist. From where a toss ended, IK can
-    settle in the elbow-down branch, which sweeps the upper arm through the belt; or, for items
-    near the base, fold the arm with its elbow out over the belt at the items' height."""
+    """Shoulder and elbow (joints 1 and 2) bent the way they are in q_ref, and the forearm not
+    climbing steeply from the elbow to the wrist. From where a toss ended, IK can settle in the
+    elbow-down branch, which sweeps the upper arm through the belt; or, for items near the base,
+    fold the arm with its elbow out over the belt at the items' height and the wrist 0.4 m above
+    it (poses that reach down to the belt keep the two within 0.1 m of a level)."""
     q_ref = np.asarray(q_ref, float)
     if not np.all(np.sign(q[1:3]) == np.sign(q_ref[1:3])):
         return False
-    p_shoulder, p_elbow, p_wrist = drive.ik.joint_anchors_W(q)[1:4]
-    out = (p_wrist - p_shoulder)[:2]
-    reach = float(np.linalg.norm(out))
-    return bool((p_elbow - p_shoulder)[:2] @ out <= reach * reach)
+    p_elbow, p_wrist = drive.ik.joint_anchors_W(q)[2:4]
+    return bool(p_wrist[2] - p_elbow[2] <= FOREARM_CLIMB_M)
 
 
 def solve_in_branch(drive, X: np.ndarray, q0: np.ndarray, q_ref=None):
