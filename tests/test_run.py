@@ -138,3 +138,11 @@ def test_a_run_video_holds_both_cameras_side_by_side(tmp_path):
     frames = iio.imread(path)
     assert len(frames) == len(video.frames) >= 5
     assert frames.shape[1:3] == (120, 320)  # two 160 × 120 views side by side
+
+
+def test_an_occlusion_share_outside_zero_to_one_is_refused_by_name():
+    from wastesort.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="max_occluded"):
+        RunConfig(max_occluded=1.5).validate()
+    RunConfig(max_occluded=0.0).validate()
