@@ -139,7 +139,7 @@ def test_a_view_with_a_few_valid_depth_pixels_is_left_out_without_a_calibrated_s
 def test_the_nearest_object_is_one_in_full_view_where_any_is():
     near_hidden = _obs("top", np.array([[0.0, 0.0, 0.1]]))
     far_clear = _obs("top", np.array([[0.5, 0.0, 0.1]]))
-    hidden = Observation(near_hidden.camera, near_hidden.p_W, near_hidden.label, occluded=0.6)
+    hidden = replace(near_hidden, occluded=0.6)
     objects = fuse([hidden, far_clear], None, 0.05, 0.003)
     assert sorted(o.occluded for o in objects) == [0.0, 0.6]
     near = nearest_object(objects, np.zeros(3))

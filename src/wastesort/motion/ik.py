@@ -55,6 +55,7 @@ class ArmIK:
         self.unit = unit
         self.limits = limits or LIMITS[unit.robot]
         self.qadr = np.array([model.joint(j).qposadr[0] for j in unit.joints])
+        self.joint_ids = np.array([model.joint(j).id for j in unit.joints])
         self.configuration = mink.Configuration(model)
         self.task = mink.FrameTask(
             unit.tcp_site, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-4
@@ -62,20 +63,23 @@ class ArmIK:
         self.posture = mink.PostureTask(model, cost=1e-3)
         self.ik_limits = [mink.ConfigurationLimit(model)]
 
-    def fk(self, q: np.ndarray) -> np.ndarray:
-        """X_WG of the TCP for arm joint angles q."""
+    def _pose(self, q: np.ndarray) -> None:
+        """The arm-only model's kinematics at arm joint angles q."""
         qfull = self.model.qpos0.copy()
         qfull[self.qadr] = q
         self.configuration.update(qfull)
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """X_WG of the TCP for arm joint angles q."""
+        self._pose(q)
         return self.configuration.get_transform_frame_to_world(
             self.unit.tcp_site, "site"
         ).as_matrix()
 
     def joint_anchors_W(self, q: np.ndarray) -> np.ndarray:
         """(n, 3) where each arm joint's axis is anchored in W for joint angles q."""
-        self.fk(q)
-        ids = [self.model.joint(j).id for j in self.unit.joints]
-        return self.configuration.data.xanchor[ids].copy()
+        self._pose(q)
+        return self.configuration.data.xanchor[self.joint_ids].copy()
 
     def solve(
         self,
