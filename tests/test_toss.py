@@ -169,3 +169,24 @@ def test_the_bins_tosses_do_not_depend_on_where_the_arm_stands():
     d.qpos[st.drive.state.qadr] = [-1.36, -1.44, 1.99, -0.7, -0.94, -0.99]  # as after a grasp
     mujoco.mj_forward(st.scene.model, d)
     assert at_ready and book() == at_ready
+
+
+def test_toss_headings_keep_the_pads_level_and_turn_the_wrist_least():
+    from wastesort.stations.throw import base_turned, toss_rotations
+
+    u = np.array([0.0, -1.0, 0.0])  # thrown toward -y
+    R_now = np.diag([1.0, -1.0, -1.0])  # tool down, closing axis (TCP y) along -y
+    headings = toss_rotations(u, R_now, (0.0, 1.0, 0.0))
+    assert len(headings) == 4
+    across = np.array([1.0, 0.0, 0.0])
+    for R in headings:
+        assert np.allclose(R.T @ R, np.eye(3)) and np.linalg.det(R) == pytest.approx(1.0)
+        assert np.allclose(R[:, 2], [0.0, 0.0, -1.0])  # pointing down
+        closing = R[:, 1]
+        assert abs(closing[2]) < 1e-9 and min(abs(closing @ across), abs(closing @ u)) < 1e-9
+    # The hand already closes along the throw: no turn of the wrist at all.
+    assert np.allclose(headings[0], R_now)
+    # After the base turns a quarter, the heading it carries the tool to is the nearest one.
+    R_ref = base_turned(R_now, [0.0, 0.5, 0.0], [0.5, 0.0, 0.0])
+    assert np.allclose(R_ref[:, 1], -across, atol=1e-9)  # a clockwise quarter turn
+    assert np.allclose(toss_rotations(u, R_ref, (0.0, 1.0, 0.0))[0], R_ref, atol=1e-9)

@@ -17,7 +17,7 @@ from wastesort.toss.release import BinTarget
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
 from .stage import run_for
-from .throw import toss_rotation, touches_pads
+from .throw import base_turned, toss_rotations, touches_pads
 
 
 @dataclass(frozen=True)
@@ -29,12 +29,15 @@ class PlaceOutcome:
 
 def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
     """(joints, X_WT) of the drop pose over `target`'s opening, or None if none is reachable:
-    tool down, closing axis across the line from the base (either way round), as far out as IK
-    reaches."""
+    tool down, closing axis across or along the line from the base (whichever turns the wrist
+    least), as far out as IK reaches."""
     drive = station.drive
     p_c = np.asarray(target.p_W, float)
     out = p_c[:2] / np.linalg.norm(p_c[:2])
-    R = toss_rotation(np.array([out[0], out[1], 0.0]), drive.ik.fk(q0)[:3, :3], (0.0, 1.0, 0.0))
+    X_now = drive.ik.fk(q0)
+    headings = toss_rotations(
+        np.array([out[0], out[1], 0.0]), base_turned(X_now[:3, :3], X_now[:3, 3], p_c), (0, 1, 0)
+    )
     # IK seeded from the ready pose turned on its base to face the bin finds what a seed on the
     # belt's side misses.
     q_ready = np.asarray(station.layout.arm_ready, float)
@@ -43,7 +46,7 @@ def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
     turned[0] += np.arctan2(p_c[1], p_c[0]) - np.arctan2(p_ready[1], p_ready[0])
     inset = min(target.half_opening) * 0.9
     for back in np.linspace(0.0, inset, 6):  # from over the centre toward the near rim
-        for R_WT in (R, R @ np.diag([-1.0, -1.0, 1.0])):
+        for R_WT in headings:
             X = np.eye(4)
             X[:3, :3] = R_WT
             X[:3, 3] = [*(p_c[:2] - back * out), p_c[2] + above_m]

@@ -147,22 +147,32 @@ def can_follow(
     return not isinstance(swing, str)
 
 
-def toss_rotation(u_W: np.ndarray, R_now: np.ndarray, closing_in_tcp) -> np.ndarray:
-    """The tool pointing straight down with its closing axis level and across the throw, so the
-    opening pads push the item to neither side; of the two such, the one nearer R_now."""
+def base_turned(R_W: np.ndarray, p_from_W, p_to_W) -> np.ndarray:
+    """R_W carried about the vertical by the base's turn from p_from_W's bearing to p_to_W's: the
+    heading a tool pointing down keeps in the base's frame when the wrist's last joint holds."""
+    turn = np.arctan2(p_to_W[1], p_to_W[0]) - np.arctan2(p_from_W[1], p_from_W[0])
+    c, s = np.cos(turn), np.sin(turn)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_W
+
+
+def toss_rotations(u_W: np.ndarray, R_now: np.ndarray, closing_in_tcp) -> list[np.ndarray]:
+    """The tool pointing straight down with its closing axis level, across or along the throw,
+    nearest R_now first. Either way the opening pads push the item to
+    neither side: across, they part sideways; along, the front pad runs ahead of the item and
+    the rear one falls back. Four headings a quarter turn apart leave the wrist at most an
+    eighth of a turn from the grasp's, where across alone asks up to a quarter, which made the
+    last wrist joint the slowest part of the move from grasp to toss."""
     z = np.array([0.0, 0.0, -1.0])
     across = np.cross([0.0, 0.0, 1.0], u_W)
     across /= np.linalg.norm(across)
+    along = np.cross(across, z)
     c = np.asarray(closing_in_tcp, float)
-    best = None
-    for y in (across, -across):
+    out = []
+    for y in (across, -across, along, -along):
         # Columns of R_WT so that R_WT @ closing_in_tcp = y and R_WT @ e_z = z.
         x = np.cross(y, z) if abs(c[1]) > 0.5 else y
-        yy = np.cross(z, x)
-        R = np.stack([x, yy, z], 1)
-        if best is None or np.trace(R_now.T @ R) > np.trace(R_now.T @ best):
-            best = R
-    return best
+        out.append(np.stack([x, np.cross(z, x), z], 1))
+    return sorted(out, key=lambda R: -np.trace(R_now.T @ R))
 
 
 def _pose(p_W: np.ndarray, R_W: np.ndarray) -> np.ndarray:
@@ -238,16 +248,24 @@ def toss(
 
 def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_ready=None):
     """(start joints, the line in joint space, time of the open command), or why not."""
-    R = toss_rotation(plan.u_W, drive.ik.fk(q0)[:3, :3], closing_in_tcp)
+    X_now = drive.ik.fk(q0)
+    # Nearest the heading the base's own turn brings: the headings between differ by the last
+    # wrist joint's turn, which a heading nearest in W alone leaves as large as the base's.
+    R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_start_W)
+    for R in toss_rotations(plan.u_W, R_ref, closing_in_tcp):
+        swing = _swing_at(drive, plan, R, q0, limits, q_ready)
+        if not isinstance(swing, str):
+            return swing
+    return swing
+
+
+def _swing_at(drive, plan: TossPlan, R: np.ndarray, q0, limits: TossLimits, q_ready):
     ik = solve_in_branch(drive, _pose(plan.p_start_W, R), q0, q_ready)
     if ik is None:
         return "toss start unreachable"
     # The tool turns with the base about the vertical: holding its heading in W instead would
     # ask the last wrist joint to spin against the base at the base's rate.
-    p_stop = plan.p_start_W + plan.s_stop * plan.u_W
-    turn = np.arctan2(p_stop[1], p_stop[0]) - np.arctan2(plan.p_start_W[1], plan.p_start_W[0])
-    c, s = np.cos(turn), np.sin(turn)
-    R_stop = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    R_stop = base_turned(R, plan.p_start_W, plan.p_start_W + plan.s_stop * plan.u_W)
     line, t_open = plan_toss_line(
         plan.p_start_W, plan.u_W, R, R_stop, plan.speed, plan.s_open, plan.s_cruise_end,
         plan.s_stop, limits.a_max, limits.j_max,
