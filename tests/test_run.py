@@ -81,6 +81,7 @@ def test_a_run_is_the_same_for_the_same_seed():
         (["--model", "no_such.onnx"], "no_such.onnx"),
         (["--schedule", "random"], "schedule"),
         (["--item-velocity", "guess"], "item_velocity"),
+        (["--config", "no_such_layout.toml"], "no_such_layout.toml"),
     ],
 )
 def test_bad_run_settings_get_one_line_naming_the_field(args, field):
@@ -146,3 +147,29 @@ def test_an_occlusion_share_outside_zero_to_one_is_refused_by_name():
     with pytest.raises(ConfigError, match="max_occluded"):
         RunConfig(max_occluded=1.5).validate()
     RunConfig(max_occluded=0.0).validate()
+
+
+def test_a_layout_file_places_the_runs_bins_and_cannot_set_the_belt_speed(tmp_path):
+    from wastesort import stations
+    from wastesort.errors import ConfigError
+
+    f = tmp_path / "line.toml"
+    f.write_text(
+        '[[bins]]\nbin = "paper"\nx = 0.82\ny = -0.22\n'
+        '[[bins]]\nbin = "plastic"\nx = -0.82\ny = -0.22\n'
+    )
+    cfg = RunConfig(layout_file=str(f), belt_speed=0.15)
+    cfg.validate()
+    layout = cfg.layout()
+    assert [(b.bin, b.x, b.y) for b in layout.bins] == [("paper", 0.82, -0.22),
+                                                        ("plastic", -0.82, -0.22)]  # fmt: skip
+    assert layout.belt_speed == 0.15
+    st = stations.build("conveyor", layout, seed=0)
+    assert {b.name for b in st.scene.bins} == {"bin_paper", "bin_plastic", "bin_passed"}
+
+    f.write_text("belt_speed = 0.3\n")
+    with pytest.raises(ConfigError, match="line.toml: belt_speed"):
+        RunConfig(layout_file=str(f)).validate()
+    f.write_text('[[bins]]\nbin = "paper"\nx = 9.0\ny = 0.0\n')
+    with pytest.raises(ConfigError, match=r"bins\[0\]"):
+        RunConfig(layout_file=str(f)).validate()

@@ -29,6 +29,7 @@ app.add_typer(bench_app, name="bench")
 console = Console()
 
 STATION_HELP = "conveyor | pedestals | floor"
+LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, ...)."
 
 
 def report(result: dict, as_json: bool, title: str, skip: tuple[str, ...] = ()) -> None:
@@ -376,6 +377,7 @@ def run_station(
     ),
     seed: int = typer.Option(0),
     residual: bool = typer.Option(True, help="Correct each kind's toss by the shipped residual."),
+    config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     out: Path | None = typer.Option(None, help="Folder for summary, events, plots (and video)."),
     video: bool = typer.Option(False, "--video", help="Also write run.mp4 (overhead + side)."),
     model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
@@ -394,7 +396,8 @@ def run_station(
         raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
     cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks, picker,
-                    schedule, seed, residual, vlm=vlm, item_velocity=item_velocity)  # fmt: skip
+                    schedule, seed, residual, vlm=vlm, item_velocity=item_velocity,
+                    layout_file=None if config is None else str(config))  # fmt: skip
     cfg.validate()
     if masks == "model":
         from wastesort.perceive.detector import Detector
@@ -630,6 +633,7 @@ def bench_run(
     picker: str = typer.Option("center", help="center | gpd"),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
     item_velocity: str = typer.Option("belt", help="belt | own"),
+    config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -646,6 +650,7 @@ def bench_run(
     cfg = RunConfig(
         minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
         masks=masks, picker=picker, schedule=schedule, item_velocity=item_velocity,
+        layout_file=None if config is None else str(config),
     )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()

@@ -31,7 +31,7 @@ from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocit
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.residual import TossResidual, load_residual
-from wastesort.world.config_file import station_layout
+from wastesort.world.config_file import read_mapping, station_layout
 
 from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
@@ -76,6 +76,20 @@ class RunConfig:
     item_velocity: str = "belt"
     max_occluded: float = MAX_OCCLUDED  # share of an item's outline hidden; more: it waits a look
     vlm: VlmSettings = field(default_factory=VlmSettings)
+    # A TOML or YAML file of conveyor layout fields (bins, belt, camera, ...), as `render` takes.
+    layout_file: str | None = None
+
+    def layout(self):
+        """The station's layout: defaults, then `layout_file`, then the belt speed and feed
+        rate, which the run's own fields set (a file that sets them too is an error, not a
+        silent override)."""
+        path = None if self.layout_file is None else Path(self.layout_file)
+        if path is not None:
+            for name in ("belt_speed", "feed_rate"):
+                if name in read_mapping(path):
+                    raise ConfigError(f"{path}: {name}", "set it with the run's own option")
+        return station_layout("conveyor", path, belt_speed=self.belt_speed,
+                              feed_rate=self.feed_rate)  # fmt: skip
 
     def validate(self) -> None:
         for name, value, known in (
@@ -100,6 +114,7 @@ class RunConfig:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
         if self.feed_rate < 0:
             raise ConfigError("feed_rate", f"must be >= 0, got {self.feed_rate}")
+        self.layout()  # a missing or bad layout file fails here, before a run starts
 
 
 @dataclass
@@ -114,7 +129,7 @@ class ConveyorRun:
     def __init__(self, cfg: RunConfig, model: Path | None, out_dir: Path | None, progress=None):
         cfg.validate()
         self.cfg = cfg
-        layout = station_layout("conveyor", belt_speed=cfg.belt_speed, feed_rate=cfg.feed_rate)
+        layout = cfg.layout()
         self.st = st = stations.build("conveyor", layout, cfg.seed)
         self.d = st.scene.data
         self.t0 = float(self.d.time)
