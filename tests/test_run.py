@@ -51,6 +51,13 @@ def test_the_run_sorts_items_off_the_moving_belt_and_its_books_add_up(toss_run):
             assert lot["landed_in"] != f"bin_{lot['bin']}"
 
 
+def test_the_runs_time_budget_adds_up_to_its_length(toss_run):
+    s, _ = toss_run
+    b = s["time_budget_s"]
+    assert sum(b.values()) == pytest.approx(s["sim_seconds"], abs=0.05)
+    assert b["to_item"] > 0 and b["close_and_lift"] > 0 and b["measure_belt"] > 1.0
+
+
 def test_the_run_writes_its_events_plots_and_summary(toss_run):
     s, out = toss_run
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
@@ -114,12 +121,28 @@ def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():
 def test_cycle_times_are_read_from_the_event_log():
     from wastesort.stations.run_report import cycle_times
 
-    events = [{"t": 1.0, "event": "reach"}, {"t": 1.5, "event": "aim"},
+    events = [{"t": 1.0, "event": "reach"}, {"t": 1.5, "event": "close"},
               {"t": 3.0, "event": "grasped"}, {"t": 4.5, "event": "released"},
               {"t": 5.0, "event": "reach"}, {"t": 6.0, "event": "grasp_failed"},
               {"t": 7.0, "event": "reach"}, {"t": 9.0, "event": "grasped"},
               {"t": 9.5, "event": "dropped"}]  # fmt: skip
     assert cycle_times(events) == {"pick_s_median": 2.0, "release_s_median": 1.5}
+
+
+def test_the_time_budget_charges_each_state_until_the_next_and_adds_up():
+    from wastesort.stations.run_report import time_budget
+
+    events = [{"t": 3.0, "event": "belt_speed"}, {"t": 3.1, "event": "seen", "lot": 4},
+              {"t": 3.2, "event": "reach"}, {"t": 4.4, "event": "close"},
+              {"t": 5.0, "event": "grasped"}, {"t": 6.5, "event": "released"},
+              {"t": 6.7, "event": "reach"}, {"t": 7.9, "event": "close"},
+              {"t": 8.5, "event": "grasp_failed"}, {"t": 8.6, "event": "idle"},
+              {"t": 9.0, "event": "dropped", "lot": 1, "landed_in": None}]  # fmt: skip
+    b = time_budget(events, t0=0.5, t_end=10.0)
+    assert b == pytest.approx({"measure_belt": 2.5, "look": 0.4, "to_item": 2.4,
+                               "close_and_lift": 1.2, "to_release": 1.5, "after_miss": 0.1,
+                               "idle": 1.4})  # fmt: skip
+    assert sum(b.values()) == pytest.approx(10.0 - 0.5)
 
 
 def test_a_run_video_holds_both_cameras_side_by_side(tmp_path):

@@ -410,10 +410,11 @@ def run_station(
                       lambda a: run(cfg, model, out, a, recording))  # fmt: skip
     if out is not None:
         write_outputs(result, out, recording)
-    skip = ("purity_by_bin",)
+    skip = ("purity_by_bin", "time_budget_s")
     report(result.summary, as_json, f"conveyor {placement} run, seed {seed}", skip)
     if not as_json:
         console.print(f"purity by bin: {result.summary['purity_by_bin']}")
+        console.print(f"simulated seconds by state: {result.summary['time_budget_s']}")
         if out is not None:
             console.print(f"wrote {out}/ (summary.json, events.jsonl, lots.jsonl, plots)")
 

@@ -135,7 +135,7 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
 
 
 def _aims(cfg: RunConfig) -> list[dict]:
-    return [e for e in run(cfg).events if e["event"] == "aim"]
+    return [e for e in run(cfg).events if e["event"] == "close" and "aim_error_m" in e]
 
 
 def offset_study(

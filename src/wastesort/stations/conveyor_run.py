@@ -37,7 +37,7 @@ from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
 from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
-from .run_report import RunResult, cycle_times, summarize
+from .run_report import RunResult, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
@@ -257,23 +257,27 @@ class ConveyorRun:
         if move.ok:
             follow(self.st, move, settle_s=0.0)
 
-    def _watch_the_close(self, item: int, track: Track, e: np.ndarray) -> _Aim:
-        """Where the item really is as the close command goes out, against where the robot
-        predicted it (ground truth, for the log): the intercept's aim error, and the offset from
-        where the item was seen that a fixed-offset method (the paper's) would have had to guess."""
+    def _watch_the_close(self, item: int, track: Track, e: np.ndarray, lot) -> _Aim:
+        """Log the close command as it goes out, with where the item really is against where the
+        robot predicted it (ground truth, where the item is known): the intercept's aim error,
+        and the offset from where the item was seen that a fixed-offset method (the paper's)
+        would have had to guess."""
         aim = _Aim()
         g, sc = self.st.drive.gripper, self.st.scene
 
         def watch():
-            if aim.row or not g.closing or item < 0:
+            if aim.row is not None or not g.closing:
                 return
-            t, p = float(sc.data.time), sc.p_W(item)
-            aim.row = {
-                "belt_speed": round(self.speed, 4),
-                "lead_s": round(t - track.t_seen, 3),
-                "needed_offset_m": round(float((p - track.p_W) @ e), 4),
-                "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
-            }
+            t, aim.row = float(sc.data.time), {}
+            if item >= 0:
+                p = sc.p_W(item)
+                aim.row = {
+                    "belt_speed": round(self.speed, 4),
+                    "lead_s": round(t - track.t_seen, 3),
+                    "needed_offset_m": round(float((p - track.p_W) @ e), 4),
+                    "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
+                }
+            self.log.add(t, "close", lot=None if lot is None else lot.lot, **aim.row)
 
         aim.watch = watch
         self.st.watchers.append(watch)
@@ -328,13 +332,11 @@ class ConveyorRun:
         stats["grasps_attempted"] += 1
         if lot is not None:
             lot.grasps += 1
-        aim = self._watch_the_close(item, track, e)
+        aim = self._watch_the_close(item, track, e, lot)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
                           close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
                           preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool)  # fmt: skip
         st.watchers.remove(aim.watch)
-        if aim.row:
-            log.add(d.time, "aim", lot=None if lot is None else lot.lot, **aim.row)
         # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
         # the books follow what it really holds.
         body = st.drive.gripper.held_body(d)
@@ -405,6 +407,7 @@ class ConveyorRun:
         self.log.close()
         summary = summarize(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
                            self.speed) | cycle_times(self.log.events)  # fmt: skip
+        summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time))
         m, d = self.st.scene.model, self.d
         bins = []
         for b in self.ledger.sorting_bins:

@@ -41,6 +41,39 @@ def cycle_times(events: list[dict]) -> dict:
     return {"pick_s_median": med(pick), "release_s_median": med(release)}
 
 
+# Each state of the run's state machine, by the event that enters it: the budget charges the
+# time from that event to the next one to it. Other events (what the ledger sees of the items,
+# a grasp that held a neighbour) happen within a state and change none.
+STATE_OF_EVENT = {
+    "belt_speed": "look",  # the look after the belt's measure, its latency, the choice
+    "released": "look",  # the look after a release (the arm away from the belt)
+    "dropped": "look",
+    "wait": "wait",  # for the chosen item to ride into the pick window
+    "idle": "idle",  # nothing the arm can meet: stand aside, look again
+    "reach": "to_item",  # the joint move to meet it, the descent
+    "close": "close_and_lift",
+    "grasped": "to_release",  # to the toss start and along the line, or over the bin
+    "place_instead": "to_release",
+    "grasp_failed": "after_miss",
+}
+
+
+def time_budget(events: list[dict], t0: float, t_end: float) -> dict[str, float]:
+    """Simulated seconds spent in each state, from the event log; they add up to the run's
+    length. Before the first event the run measures the belt's speed; after the last one it
+    lets what is in the air come down."""
+    # An item's fate (the ledger's, with where it landed) may share a name with the robot's
+    # event ("dropped") and is logged when the item comes to rest, not when the state changes.
+    marks = sorted((e["t"], STATE_OF_EVENT[e["event"]]) for e in events
+                   if e["event"] in STATE_OF_EVENT and "landed_in" not in e)  # fmt: skip
+    if not marks:
+        return {"measure_belt": round(t_end - t0, 3)}
+    budget = {"measure_belt": marks[0][0] - t0}
+    for (t, state), (t_next, _) in zip(marks, marks[1:] + [(t_end, None)]):
+        budget[state] = budget.get(state, 0.0) + t_next - t
+    return {k: round(v, 3) for k, v in budget.items()}
+
+
 def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
              speed: float) -> dict:  # fmt: skip
     c = ledger.counts()
