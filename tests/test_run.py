@@ -110,7 +110,11 @@ def test_bench_run_resumes_without_redoing_episodes(tmp_path):
     assert out.read_text().splitlines() == rows  # nothing run twice
     a, b = json.loads(first.stdout), json.loads(again.stdout)
     assert a["place"] == b["place"]
-    assert a["place"]["grasps_attempted"] == json.loads(rows[0])["grasps_attempted"]
+    row = json.loads(rows[0])
+    assert a["place"]["grasps_attempted"] == row["grasps_attempted"]
+    per_grasp = sum(a["place"]["seconds_per_grasp_by_state"].values())
+    assert row["grasps_attempted"] >= 1
+    assert per_grasp * row["grasps_attempted"] == pytest.approx(row["sim_seconds"], abs=0.1)
 
 
 def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():

@@ -124,6 +124,15 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         for k in ("released", "landed_in_target", "landed_correct", "landed_wrong", "missed_bins",
                   "dropped", "passed", "grasps_attempted", "grasps_succeeded"):  # fmt: skip
             out[p][k] = int(sum(r[k] for r in mine))
+        # Where the time goes, per grasp tried: simulated seconds in each state, pooled.
+        budget: dict[str, float] = {}
+        for r in mine:
+            for state, sec in r.get("time_budget_s", {}).items():
+                budget[state] = budget.get(state, 0.0) + sec
+        tried = out[p]["grasps_attempted"]
+        out[p]["seconds_per_grasp_by_state"] = (
+            {k: round(v / tried, 3) for k, v in budget.items()} if tried else None
+        )
         # Pooled over episodes, with the Wilson interval: accuracy is a rate over items.
         hit, n = out[p]["landed_in_target"], out[p]["released"]
         out[p]["toss_accuracy_pooled"] = round(hit / n, 4) if n else None
