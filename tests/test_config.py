@@ -67,7 +67,7 @@ def test_file_errors_name_the_field_path(tmp_path, text, field):
     p.write_text(text)
     with pytest.raises(ConfigError) as e:
         station_layout("conveyor", p)
-    assert e.value.field == field
+    assert e.value.field == field and str(e.value).startswith(f"{p}: {field}: ")
 
 
 def test_missing_or_broken_file(tmp_path):

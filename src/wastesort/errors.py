@@ -9,11 +9,12 @@ class WastesortError(Exception):
 
 
 class ConfigError(WastesortError):
-    """A configuration value is missing, of the wrong type, or out of range."""
+    """A configuration value is missing, of the wrong type, or out of range; `source` is the file
+    it was read from, if any."""
 
-    def __init__(self, field: str, problem: str):
-        self.field = field
-        super().__init__(f"{field}: {problem}")
+    def __init__(self, field: str, problem: str, source: str | None = None):
+        self.field, self.problem = field, problem
+        super().__init__(f"{source + ': ' if source else ''}{field}: {problem}")
 
 
 class RobotModelMissing(WastesortError):

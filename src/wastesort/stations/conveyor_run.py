@@ -87,7 +87,7 @@ class RunConfig:
         if path is not None:
             for name in ("belt_speed", "feed_rate"):
                 if name in read_mapping(path):
-                    raise ConfigError(f"{path}: {name}", "set it with the run's own option")
+                    raise ConfigError(name, "set it with the run's own option", str(path))
         return station_layout("conveyor", path, belt_speed=self.belt_speed,
                               feed_rate=self.feed_rate)  # fmt: skip
 

@@ -102,6 +102,11 @@ def station_layout(station: str, path: Path | None = None, **overrides: Any) -> 
     if station not in LAYOUTS:
         raise ConfigError("station", f"unknown station {station!r}; known: {', '.join(LAYOUTS)}")
     data = read_mapping(path) if path is not None else {}
+    if path is not None:  # the file's own mistakes named with the file
+        try:
+            from_mapping(LAYOUTS[station], data).validate()
+        except ConfigError as e:
+            raise ConfigError(e.field, e.problem, str(path)) from None
     data.update({k: v for k, v in overrides.items() if v is not None})
     layout = from_mapping(LAYOUTS[station], data)
     layout.validate()
