@@ -157,11 +157,11 @@ def base_turned(R_W: np.ndarray, p_from_W, p_to_W) -> np.ndarray:
 
 def toss_rotations(u_W: np.ndarray, R_now: np.ndarray, closing_in_tcp) -> list[np.ndarray]:
     """The tool pointing straight down with its closing axis level, across or along the throw,
-    nearest R_now first. Either way the opening pads push the item to
-    neither side: across, they part sideways; along, the front pad runs ahead of the item and
-    the rear one falls back. Four headings a quarter turn apart leave the wrist at most an
-    eighth of a turn from the grasp's, where across alone asks up to a quarter, which made the
-    last wrist joint the slowest part of the move from grasp to toss."""
+    nearest R_now first. Either way the opening pads push the item to neither side: across, they
+    part sideways; along, the front pad runs ahead of the item and the rear one falls back. Four
+    headings a quarter turn apart leave the wrist at most an eighth of a turn from R_now, where
+    across alone asks up to a quarter: that made the last wrist joint the slowest one of the
+    move from grasp to toss."""
     z = np.array([0.0, 0.0, -1.0])
     across = np.cross([0.0, 0.0, 1.0], u_W)
     across /= np.linalg.norm(across)
@@ -249,8 +249,8 @@ def toss(
 def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_ready=None):
     """(start joints, the line in joint space, time of the open command), or why not."""
     X_now = drive.ik.fk(q0)
-    # Nearest the heading the base's own turn brings: the headings between differ by the last
-    # wrist joint's turn, which a heading nearest in W alone leaves as large as the base's.
+    # Nearest the heading the base's own turn brings the tool to, since a heading differs from
+    # that by the last wrist joint's turn; nearest in W, that turn would be as large as the base's.
     R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_start_W)
     for R in toss_rotations(plan.u_W, R_ref, closing_in_tcp):
         swing = _swing_at(drive, plan, R, q0, limits, q_ready)
