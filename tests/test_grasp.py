@@ -212,6 +212,28 @@ def test_gpd_finds_top_down_hands_on_a_lying_can_fast():
     assert g.features is not None and 0 < g.score < 1
 
 
+def test_gpd_frames_on_a_flat_face_close_across_the_object():
+    from wastesort.grasp.antipodal import outward_normals
+    from wastesort.grasp.gpd import across_object_frames, local_frames
+    from wastesort.sense.cloud import voxel_down
+
+    yaw = np.radians(30.0)
+    long = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    narrow = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    noise = np.random.default_rng(1).normal(0, 0.001, (4000, 3))
+    box = voxel_down(_box_surface((0.16, 0.06, 0.04), yaw=yaw) + noise, 0.004)
+    # Samples along the top face's middle, 1.5 cm or more from its edges.
+    top = box[(box[:, 2] > 0.037) & (np.abs(box @ narrow) < 0.012) & (np.abs(box @ long) < 0.06)]
+    frames, flat = local_frames(box, outward_normals(box), top, 0.015)
+    assert len(top) >= 10 and flat.mean() > 0.8
+    for F in across_object_frames(frames[flat], box):
+        assert abs(F[:, 1] @ narrow) > 0.98  # closing across the 6 cm side
+        assert np.allclose(np.cross(F[:, 2], F[:, 0]), F[:, 1])  # still b = a × n
+    can = voxel_down(_lying_cylinder(0.033, 0.12), 0.004)
+    on_top = can[(can[:, 2] > 0.05) & (np.abs(can[:, 0]) < 0.04)]
+    assert not local_frames(can, outward_normals(can), on_top, 0.015)[1].any()  # curved
+
+
 def test_logistic_fit_ranks_better_than_chance_and_auc_is_right():
     from wastesort.grasp.scorer import fit_logistic, roc_auc
 

@@ -4,7 +4,8 @@
     2. draw samples from S (the object's mask points)
     3. for each sample p: the local reference frame F(p) = [n, b, a] from the normals within
        radius r: n the mean surface normal (the largest eigenvector of Σ nᵢnᵢᵀ), a the axis of
-       minor principal curvature (the smallest one), b = a × n
+       minor principal curvature (the smallest one), b = a × n; on a flat patch, where a is
+       noise, also the frame turned to close across the object's narrowest in-plane extent
     4. hand search: for orientations θ about a (approach −n turned by θ) and finger placements
        y along the closing axis b, push the hand along its approach until it would collide
        (solved in closed form for all placements at once, `push_depths`), back off one step;
@@ -52,10 +53,17 @@ class GpdSettings:
     max_push_m: float = 0.12
 
 
-def local_frames(p: np.ndarray, n: np.ndarray, samples: np.ndarray, radius: float) -> np.ndarray:
-    """(S, 3, 3): columns n, b, a of each sample's reference frame (step 3)."""
+FLAT_RATIO = 0.015  # Σ nnᵀ's middle over largest eigenvalue below this: a flat patch (a box's
+# face 0.004–0.012 with 1 mm depth noise; a lying can 0.02–0.07)
+
+
+def local_frames(
+    p: np.ndarray, n: np.ndarray, samples: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(S, 3, 3): columns n, b, a of each sample's reference frame (step 3); and (S,): whether
+    the patch is flat, where the curvature axis a is noise."""
     tree = cKDTree(p)
-    out = np.empty((len(samples), 3, 3))
+    out, flat = np.empty((len(samples), 3, 3)), np.zeros(len(samples), bool)
     for k, s in enumerate(samples):
         idx = tree.query_ball_point(s, radius)
         N = n[idx] if len(idx) >= 3 else n[tree.query(s, 3)[1]]
@@ -63,6 +71,23 @@ def local_frames(p: np.ndarray, n: np.ndarray, samples: np.ndarray, radius: floa
         normal = vecs[:, 2] * np.sign(vecs[:, 2] @ N.mean(0) or 1.0)
         axis = vecs[:, 0]
         out[k] = np.stack([normal, np.cross(axis, normal), axis], 1)
+        flat[k] = vals[1] < FLAT_RATIO * vals[2]
+    return out, flat
+
+
+def across_object_frames(frames: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """For frames on flat patches: the frame turned about its normal so that the closing axis b
+    runs along the object's narrowest extent in the patch's plane. On a flat face the curvature
+    axis points anywhere, so the hand search closes across a box or a bag at a random heading,
+    mostly too wide for the stroke; the object's own shape says which heading fits."""
+    C = np.cov(p.T)
+    out = np.empty_like(frames)
+    for k, F in enumerate(frames):
+        normal = F[:, 0]
+        P = np.eye(3) - np.outer(normal, normal)
+        vecs = np.linalg.eigh(P @ C @ P)[1]
+        closing = vecs[:, 1]  # the in-plane minor axis; [:, 0] is the normal, variance 0
+        out[k] = np.stack([normal, closing, np.cross(normal, closing)], 1)
     return out
 
 
@@ -225,7 +250,10 @@ def plan_gpd(
     pool = voxel_down(np.asarray(sample_points, float), 0.004) if sample_points is not None else p
     pool = pool[np.isfinite(pool).all(1)] if len(pool) else p
     samples = pool[rng.choice(len(pool), min(settings.samples, len(pool)), replace=False)]
-    frames = local_frames(p, n, samples, settings.frame_radius_m)
+    frames, flat = local_frames(p, n, samples, settings.frame_radius_m)
+    if flat.any():
+        frames = np.concatenate([frames, across_object_frames(frames[flat], p)])
+        samples = np.concatenate([samples, samples[flat]])
     hands = list(candidate_hands(p, n, frames, samples, hand, constraints, settings))
     if not hands:
         return no_grasp("no collision-free hand holds points in its closing region")
