@@ -33,7 +33,7 @@ def test_bad_config_value_keeps_earlier_output(tmp_path):
     cfg.write_text("belt_speed = -1.0\n")
     r = wastesort("render", "--config", str(cfg), "--out", str(out))
     assert r.returncode == 2
-    assert r.stderr.startswith("wastesort: belt_speed:")
+    assert r.stderr.startswith(f"wastesort: {cfg}: belt_speed:")  # the file and its field
     assert (out / "keep.txt").read_text() == "earlier result"
 
 
