@@ -19,7 +19,7 @@ from wastesort.sense.camera import RGBDCamera
 from wastesort.world.config_file import station_layout
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "garbagenet-yolo11n-seg-320.onnx"
-RECALL_FLOOR = 0.6  # the shipped model: 10 of 16 (0.62); see the module docstring
+RECALL_FLOOR = 0.7  # the shipped model: 12 of 16 (0.75); see the module docstring
 
 
 @pytest.fixture(scope="module")
