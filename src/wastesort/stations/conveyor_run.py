@@ -31,7 +31,7 @@ from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocit
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.residual import TossResidual, load_residual
-from wastesort.world.config_file import read_mapping, station_layout
+from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
@@ -81,13 +81,8 @@ class RunConfig:
 
     def layout(self):
         """The station's layout: defaults, then `layout_file`, then the belt speed and feed
-        rate, which the run's own fields set (a file that sets them too is an error, not a
-        silent override)."""
+        rate, which the run's own fields set (a file that sets them too is refused)."""
         path = None if self.layout_file is None else Path(self.layout_file)
-        if path is not None:
-            for name in ("belt_speed", "feed_rate"):
-                if name in read_mapping(path):
-                    raise ConfigError(name, "set it with the run's own option", str(path))
         return station_layout("conveyor", path, belt_speed=self.belt_speed,
                               feed_rate=self.feed_rate)  # fmt: skip
 
@@ -115,12 +110,6 @@ class RunConfig:
         if self.feed_rate < 0:
             raise ConfigError("feed_rate", f"must be >= 0, got {self.feed_rate}")
         self.layout()  # a missing or bad layout file fails here, before a run starts
-
-
-@dataclass
-class _Aim:
-    row: dict | None = None
-    watch: object = None
 
 
 class ConveyorRun:
@@ -257,31 +246,31 @@ class ConveyorRun:
         if move.ok:
             follow(self.st, move, settle_s=0.0)
 
-    def _watch_the_close(self, item: int, track: Track, e: np.ndarray, lot) -> _Aim:
-        """Log the close command as it goes out, with where the item really is against where the
-        robot predicted it (ground truth, where the item is known): the intercept's aim error,
-        and the offset from where the item was seen that a fixed-offset method (the paper's)
-        would have had to guess."""
-        aim = _Aim()
+    def _watch_the_close(self, item: int, track: Track, e: np.ndarray, lot):
+        """A watcher that logs the close command as it goes out, with where the item really is
+        against where the robot predicted it (ground truth, where the item is known): the
+        intercept's aim error, and the offset from where the item was seen that a fixed-offset
+        method (the paper's) would have had to guess."""
         g, sc = self.st.drive.gripper, self.st.scene
+        logged = False
 
         def watch():
-            if aim.row is not None or not g.closing:
+            nonlocal logged
+            if logged or not g.closing:
                 return
-            t, aim.row = float(sc.data.time), {}
+            t, aim, logged = float(sc.data.time), {}, True
             if item >= 0:
                 p = sc.p_W(item)
-                aim.row = {
+                aim = {
                     "belt_speed": round(self.speed, 4),
                     "lead_s": round(t - track.t_seen, 3),
                     "needed_offset_m": round(float((p - track.p_W) @ e), 4),
                     "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
                 }
-            self.log.add(t, "close", lot=None if lot is None else lot.lot, **aim.row)
+            self.log.add(t, "close", lot=None if lot is None else lot.lot, **aim)
 
-        aim.watch = watch
         self.st.watchers.append(watch)
-        return aim
+        return watch
 
     def step(self, now: Seen) -> Seen:
         """Act on a look: pick and release one item, or idle a moment; then look again. After
@@ -332,11 +321,11 @@ class ConveyorRun:
         stats["grasps_attempted"] += 1
         if lot is not None:
             lot.grasps += 1
-        aim = self._watch_the_close(item, track, e, lot)
+        watch_close = self._watch_the_close(item, track, e, lot)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
                           close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
                           preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool)  # fmt: skip
-        st.watchers.remove(aim.watch)
+        st.watchers.remove(watch_close)
         # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
         # the books follow what it really holds.
         body = st.drive.gripper.held_body(d)

@@ -98,16 +98,20 @@ def from_mapping(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
 
 
 def station_layout(station: str, path: Path | None = None, **overrides: Any) -> Any:
-    """The validated layout of `station`, from defaults, then `path`, then non-None `overrides`."""
+    """The validated layout of `station`, from defaults, then `path`, then non-None `overrides`.
+    A field that both the file and an override set is an error, not a silent override."""
     if station not in LAYOUTS:
         raise ConfigError("station", f"unknown station {station!r}; known: {', '.join(LAYOUTS)}")
     data = read_mapping(path) if path is not None else {}
+    given = {k: v for k, v in overrides.items() if v is not None}
     if path is not None:  # the file's own mistakes named with the file
+        for name in sorted(data.keys() & given.keys()):
+            raise ConfigError(name, "set it with the command's own option", str(path))
         try:
             from_mapping(LAYOUTS[station], data).validate()
         except ConfigError as e:
             raise ConfigError(e.field, e.problem, str(path)) from None
-    data.update({k: v for k, v in overrides.items() if v is not None})
+    data.update(given)
     layout = from_mapping(LAYOUTS[station], data)
     layout.validate()
     return layout
