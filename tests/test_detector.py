@@ -1,5 +1,6 @@
 """Runtime decoding of a YOLO-seg output, on hand-made tensors with known answers."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -54,8 +55,9 @@ def test_masks_are_cropped_to_their_box_and_unletterboxed():
     (m,) = instance_masks(coeffs, protos, box_in, Letterbox(2.0, (256, 320), (120, 160)))
     assert m.shape == (120, 160)
     ys, xs = np.nonzero(m)
-    assert abs(xs.min() - 20) <= 2 and abs(xs.max() - 59) <= 2
-    assert abs(ys.min() - 20) <= 2 and abs(ys.max() - 39) <= 2
+    # Cut at full resolution, the mask fills the box to the pixel: x 20..59, y 20..39.
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (20, 59, 20, 39)
+    assert m.sum() == 40 * 20
 
 
 def test_missing_and_corrupt_model_files_are_one_line_errors(tmp_path):
@@ -126,3 +128,23 @@ def test_several_datasets_pool_into_one_data_yaml(tmp_path):
         combined_data_yaml([tmp_path / "a", tmp_path / "b"], tmp_path / "w")
     with pytest.raises(WastesortError, match="c/data.yaml"):
         combined_data_yaml([tmp_path / "a", tmp_path / "c"], tmp_path / "w")
+
+
+def test_refinement_moves_a_coarse_mask_onto_the_items_edges():
+    from wastesort.perceive.mask_refine import refine_mask
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(90, 110, (120, 160, 3)).astype(np.uint8)  # textured grey floor
+    truth = np.zeros((120, 160), bool)
+    truth[40:70, 50:95] = True
+    rgb[truth] = (200, 60, 40)
+    # What 8-px prototypes give: the outline rounded and a few pixels off on every side.
+    coarse = np.zeros_like(truth)
+    cv2.ellipse(coarse.view(np.uint8), (73, 56), (26, 18), 0, 0, 360, 1, -1)
+    iou = lambda a: (a & truth).sum() / (a | truth).sum()  # noqa: E731
+    refined, box = refine_mask(rgb, coarse, (47.0, 38.0, 99.0, 74.0))
+    assert iou(coarse) < 0.8 and iou(refined) > 0.92  # 0.79 and 0.94 when written
+    assert np.allclose(box, (50, 40, 95, 70), atol=3)  # the refined outline's box
+    tiny = np.zeros_like(truth)
+    tiny[0, 0] = True
+    assert refine_mask(rgb, tiny, (0.0, 0.0, 1.0, 1.0))[0] is tiny  # too small to model: as it was

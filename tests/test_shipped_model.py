@@ -1,5 +1,5 @@
-"""The shipped detector, run the way users run it (onnxruntime, no torch), on freshly rendered
-scenes with seeds its training data never used.
+"""The shipped detector (with its mask refinement and kind classifier), run the way users run it
+(onnxruntime, no torch), on freshly rendered scenes with seeds its training data never used.
 
 The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped today does not
 reach it (see models/MODEL_CARD.md for what it does reach). This test holds the shipped model to
@@ -20,6 +20,7 @@ from wastesort.world.config_file import station_layout
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "garbagenet-yolo11n-seg-320.onnx"
 RECALL_FLOOR = 0.7  # the shipped model: 12 of 16 (0.75); see the module docstring
+KIND_FLOOR = 0.8  # of the items found, the share named right: 11 of 12 with the kind classifier
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +67,4 @@ def test_the_shipped_model_finds_the_items_in_rendered_scenes(detector):
                     right_kind += dets[int(np.argmax(ious))].kind == kinds[item]
     assert total >= 10
     assert found / total >= RECALL_FLOOR, f"recall {found}/{total}, kind right {right_kind}"
+    assert right_kind / found >= KIND_FLOOR, f"kind right {right_kind}/{found}"

@@ -148,14 +148,50 @@ def dataset(
     console.print(f"{made} images rendered, {images - made} already there; {out / 'data.yaml'}")
 
 
+@app.command("kind-crops")
+@user_errors
+def kind_crops(
+    data: list[Path] = typer.Option(
+        ..., help="Dataset folder made by `wastesort dataset`; repeat to pool several."
+    ),
+    out: Path = typer.Option(..., help="Patch folder (train/<kind>/, val/<kind>/)."),
+    size: int = typer.Option(64, help="Patch side in pixels."),
+    jitters: int = typer.Option(3, help="Patches per training item, each box jittered anew."),
+    seed: int = typer.Option(0),
+) -> None:
+    """Cut item patches from detection data to train a kind classifier on (`train --model
+    yolo11n-cls.yaml`); rerun to finish an interrupted run."""
+    from rich.progress import Progress
+
+    from wastesort.dataset.kind_crops import CropSpec, export, image_count
+
+    spec = CropSpec(tuple(data), out, size, jitters, seed)
+    spec.validate()
+    with Progress(console=console) as bar:
+        task = bar.add_task("cutting", total=image_count(spec.sets))
+        made = export(spec, progress=lambda: bar.advance(task))
+    console.print(f"{made} patches written to {out}")
+
+
 DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "garbagenet-yolo11n-seg-320.onnx"
+DEFAULT_KINDS = DEFAULT_MODEL.with_name("garbagenet-kinds-cls-64.onnx")
+
+
+def kinds_model(value: str) -> Path | None:
+    """--kinds: a kind classifier's ONNX file, or `detector` for the detector's own classes."""
+    return None if value == "detector" else Path(value)
+
+
+KINDS_HELP = "Kind classifier ONNX that names each item, or 'detector' for the detector's classes."
 
 
 @app.command()
 @user_errors
 def train(
     data: list[Path] = typer.Option(
-        ..., help="Dataset folder made by `wastesort dataset`; repeat to pool several."
+        ...,
+        help="Dataset folder made by `wastesort dataset` (repeat to pool several), or for a"
+        " classifier one `kind-crops` folder.",
     ),
     out: Path = typer.Option(DEFAULT_MODEL, help="ONNX file to write."),
     epochs: int = typer.Option(60),
@@ -163,11 +199,14 @@ def train(
     batch: int = typer.Option(16),
     device: str = typer.Option("cpu", help="cpu, or a CUDA device index such as 0."),
     model: str = typer.Option(
-        "yolo11n-seg.yaml", help="Architecture yaml, or a .pt checkpoint of ours to train on from."
+        "yolo11n-seg.yaml",
+        help="Architecture yaml (yolo11n-seg.yaml, yolo11n-cls.yaml …), or a .pt checkpoint of"
+        " ours to train on from.",
     ),
     hours: float | None = typer.Option(None, help="Cap on training wall time."),
 ) -> None:
-    """Train a YOLO11-seg detector from scratch (the train extra) and export it to ONNX."""
+    """Train a YOLO11-seg detector, or with a -cls model a kind classifier on `kind-crops`
+    patches, from scratch (the train extra) and export it to ONNX."""
     from wastesort.perceive.train import train as run_training
 
     r = run_training(data, out, epochs, imgsz, model, batch, device, hours=hours)
@@ -181,6 +220,8 @@ def train(
 def eval_detector(
     data: Path = typer.Option(..., help="Dataset folder with coco_<split>.json."),
     model: Path = typer.Option(DEFAULT_MODEL, help="ONNX model."),
+    kinds: str = typer.Option(str(DEFAULT_KINDS), help=KINDS_HELP),
+    refine: bool = typer.Option(True, help="Move each mask's outline onto the image's edges."),
     split: str = typer.Option(
         "test", help="train | val | test | all (a fresh set made to test on)."
     ),
@@ -190,7 +231,7 @@ def eval_detector(
     """Box and mask mAP (pycocotools), per-class AP and latency per frame."""
     from wastesort.bench.detector import evaluate
 
-    result = evaluate(data, model, split, imgsz)
+    result = evaluate(data, model, split, imgsz, kinds_model(kinds), refine)
     report(
         result,
         as_json,
@@ -205,7 +246,8 @@ def detect(
     images: list[Path] = typer.Argument(..., help="JPEG or PNG images, any size."),
     out: Path | None = typer.Option(None, help="Folder for annotated copies."),
     model: Path = typer.Option(DEFAULT_MODEL, help="ONNX model."),
-    conf: float = typer.Option(0.35),
+    kinds: str = typer.Option(str(DEFAULT_KINDS), help=KINDS_HELP),
+    conf: float = typer.Option(0.35, help="Least detector score of an item kept."),
     imgsz: int = typer.Option(320),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -215,7 +257,7 @@ def detect(
     from wastesort.perceive.annotate import draw_detections
     from wastesort.perceive.detector import Detector
 
-    detector = Detector(model, imgsz=imgsz, conf=conf)
+    detector = Detector(model, imgsz=imgsz, conf=conf, kinds=kinds_model(kinds))
     report = []
     for path in images:
         try:

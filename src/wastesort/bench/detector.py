@@ -16,6 +16,7 @@ from pycocotools.cocoeval import COCOeval
 
 from wastesort.errors import WastesortError
 from wastesort.perceive.detector import Detector
+from wastesort.perceive.kind_classifier import SHIPPED_KINDS_MODEL
 from wastesort.world.taxonomy import KINDS
 
 
@@ -39,7 +40,16 @@ def _per_class_ap(ev: COCOeval) -> dict[str, float]:
     return out
 
 
-def evaluate(data: Path, model: Path, split: str = "test", imgsz: int = 320) -> dict:
+def evaluate(
+    data: Path,
+    model: Path,
+    split: str = "test",
+    imgsz: int = 320,
+    kinds: Path | None = SHIPPED_KINDS_MODEL,
+    refine: bool = True,
+) -> dict:
+    """`kinds`: the kind classifier that names each item, or None for the detector's classes;
+    `refine`: the masks' outlines moved onto the image's edges."""
     ann = data / f"coco_{split}.json"
     if not ann.is_file():
         raise WastesortError(f"{ann}: no COCO file; make the set with `wastesort dataset`")
@@ -48,14 +58,15 @@ def evaluate(data: Path, model: Path, split: str = "test", imgsz: int = 320) -> 
     images = gt.loadImgs(gt.getImgIds())
     # Latency is timed on what a station runs, in a pass of its own: two onnxruntime sessions
     # taking turns slow each other down (each one's idle threads spin for a while).
-    runtime, latency = Detector(model, imgsz=imgsz), []
+    runtime, latency = Detector(model, imgsz=imgsz, kinds=kinds, refine_masks=refine), []
     for img in images:
         rgb = iio.imread(data / img["file_name"])[..., :3]
         t0 = time.perf_counter()
         runtime.detect([rgb])
         latency.append(1e3 * (time.perf_counter() - t0))
     del runtime
-    detector = Detector(model, imgsz=imgsz, conf=0.001, iou=0.6)  # low conf: a full PR curve
+    # Low conf: a full PR curve.
+    detector = Detector(model, imgsz=imgsz, conf=0.001, iou=0.6, kinds=kinds, refine_masks=refine)
     dets = []
     for img in images:
         rgb = iio.imread(data / img["file_name"])[..., :3]
@@ -86,6 +97,8 @@ def evaluate(data: Path, model: Path, split: str = "test", imgsz: int = 320) -> 
         "latency_ms_p95": round(float(np.percentile(latency, 95)), 2) if latency else None,
         "images": len(latency),
         "model": str(model),
+        "kinds_model": str(kinds) if kinds is not None else None,
+        "refined_masks": refine,
         "split": split,
     }
 

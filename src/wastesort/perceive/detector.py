@@ -5,19 +5,26 @@ centre/size (cx, cy, w, h) in input pixels, C class scores (already sigmoid) and
 coefficients; and `protos` of shape (B, 32, h, w), prototype masks at 1/4 of the input. Decoding,
 as YOLACT (GarbageNet's network) defines it: keep candidates whose best class score passes `conf`,
 non-maximum suppression per class, then each instance mask is σ(coefficients · protos) cropped to
-its box, upsampled, un-letterboxed to the original image and thresholded at 0.5.
+its box, upsampled, un-letterboxed to the original image and thresholded at 0.5; then its
+outline is moved onto the image's edges (`mask_refine`) and its box is the refined outline's.
+
+With a kind classifier (`kind_classifier.KindClassifier`), the detector only says where items are:
+suppression runs across classes, and each kept item's kind is the classifier's reading of its
+full-resolution patch, its score the detector's times the classifier's probability of that kind.
 """
 
 from __future__ import annotations
 
-import ast
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from wastesort.errors import ConfigError, WastesortError
+from wastesort.errors import ConfigError
+from wastesort.perceive.kind_classifier import SHIPPED_KINDS_MODEL, KindClassifier
+from wastesort.perceive.mask_refine import refine_mask
+from wastesort.perceive.onnx_model import class_names, open_session
 from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
 
 STRIDE = 32
@@ -71,8 +78,16 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     return np.array(keep, dtype=int)
 
 
-def decode(out0: np.ndarray, n_classes: int, conf: float, iou: float, max_det: int = 100):
-    """One image's candidates (4 + C + 32, N) → xyxy boxes, scores, classes, mask coefficients."""
+def decode(
+    out0: np.ndarray,
+    n_classes: int,
+    conf: float,
+    iou: float,
+    max_det: int = 100,
+    agnostic: bool = False,
+):
+    """One image's candidates (4 + C + 32, N) → xyxy boxes, scores, classes, mask coefficients.
+    `agnostic`: suppress overlaps whatever their classes (when a classifier names the kinds)."""
     pred = out0.T
     scores_all = pred[:, 4 : 4 + n_classes]
     cls = scores_all.argmax(1)
@@ -82,35 +97,43 @@ def decode(out0: np.ndarray, n_classes: int, conf: float, iou: float, max_det: i
     cx, cy, w, h = pred[:, 0], pred[:, 1], pred[:, 2], pred[:, 3]
     boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1)
     # Class-aware NMS in one pass: shift each class's boxes apart so classes never suppress.
-    shifted = boxes + (cls * 10_000.0)[:, None]
+    shifted = boxes if agnostic else boxes + (cls * 10_000.0)[:, None]
     k = nms(shifted, score, iou)[:max_det]
     return boxes[k], score[k], cls[k], pred[k, 4 + n_classes :]
 
 
 def instance_masks(coeffs: np.ndarray, protos: np.ndarray, boxes: np.ndarray, lb: Letterbox):
-    """Full-resolution boolean masks for boxes (input pixels) from coefficients and prototypes."""
+    """Full-resolution boolean masks for boxes (input pixels) from coefficients and prototypes.
+
+    The mask logits are upsampled first and cut to the box at full resolution: cutting at the
+    prototypes' 1/4 scale, then upsampling, blurs a few pixels off every side the box bounds
+    (class-agnostic mask mAP75 on the seed-99 test set 0.32 that way, 0.43 this way)."""
     n = len(coeffs)
     H, W = lb.shape_orig
     if n == 0:
         return np.zeros((0, H, W), bool)
     c, ph, pw = protos.shape
-    m = 1.0 / (1.0 + np.exp(-(coeffs @ protos.reshape(c, -1))))
-    m = m.reshape(n, ph, pw)
-    ih, iw = lb.shape_in
-    ys = (np.arange(ph) + 0.5) * ih / ph
-    xs = (np.arange(pw) + 0.5) * iw / pw
-    inside = (
-        (xs[None, None, :] >= boxes[:, 0, None, None])
-        & (xs[None, None, :] <= boxes[:, 2, None, None])
-        & (ys[None, :, None] >= boxes[:, 1, None, None])
-        & (ys[None, :, None] <= boxes[:, 3, None, None])
-    )
-    m = m * inside
+    logits = (coeffs @ protos.reshape(c, -1)).reshape(n, ph, pw)
     # Crop the letterbox padding off, then resize to the original image.
+    ih, iw = lb.shape_in
     vh, vw = round(H * lb.scale * ph / ih), round(W * lb.scale * pw / iw)
-    out = np.empty((n, H, W), bool)
+    # Pixel x (centre x + 0.5) is inside a box [x0, x1] when ceil(x0 - 0.5) <= x <= x1 - 0.5.
+    b = boxes / lb.scale
+    lo = np.clip(np.ceil(b[:, :2] - 0.5), 0, [W, H]).astype(int)
+    hi = np.clip(np.floor(b[:, 2:] - 0.5) + 1, 0, [W, H]).astype(int)
+    out = np.zeros((n, H, W), bool)
+    sx, sy = vw / W, vh / H
     for i in range(n):
-        out[i] = cv2.resize(m[i, :vh, :vw], (W, H), interpolation=cv2.INTER_LINEAR) > 0.5
+        (x0, y0), (x1, y1) = lo[i], hi[i]
+        if x1 <= x0 or y1 <= y0:
+            continue
+        # Only the box is upsampled: the same sampling as cv2.resize of the whole map (source
+        # coordinate (x + 0.5)·s − 0.5), at a fraction of the pixels.
+        A = np.array([[sx, 0, (x0 + 0.5) * sx - 0.5], [0, sy, (y0 + 0.5) * sy - 0.5]])
+        up = cv2.warpAffine(logits[i, :vh, :vw], A, (x1 - x0, y1 - y0),
+                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+        out[i, y0:y1, x0:x1] = up > 0  # σ > 0.5
     return out
 
 
@@ -118,30 +141,24 @@ class Detector:
     """The shipped (or any YOLO11-seg) ONNX model on CPU; `detect` takes a batch of RGB images."""
 
     def __init__(
-        self, model: Path, imgsz: int = 320, conf: float = 0.25, iou: float = 0.5, threads: int = 2
+        self,
+        model: Path,
+        imgsz: int = 320,
+        conf: float = 0.25,
+        iou: float = 0.5,
+        threads: int = 2,
+        kinds: Path | None = SHIPPED_KINDS_MODEL,
+        refine_masks: bool = True,
     ):
-        import onnxruntime as ort
-
-        model = Path(model)
-        if not model.is_file():
-            raise WastesortError(f"{model}: model file not found")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(
-                str(model), opts, providers=["CPUExecutionProvider"]
-            )
-        except Exception as e:  # onnxruntime raises its own types for corrupt files
-            first = str(e).strip().splitlines()[0][:160]
-            raise WastesortError(f"{model}: not a loadable ONNX model ({first})") from None
-        names = self.session.get_modelmeta().custom_metadata_map.get("names")
-        self.names = list(ast.literal_eval(names).values()) if names else list(KINDS)
-        unknown = [n for n in self.names if n not in KINDS]
-        if unknown:
-            raise WastesortError(f"{model}: classes {unknown} are not taxonomy kinds")
+        """`kinds`: a kind classifier's ONNX file to name the items, or None for the detector's
+        own classes. `refine_masks`: move each mask's outline onto the image's edges
+        (`mask_refine`)."""
+        self.session, meta = open_session(model, threads)
+        self.names = class_names(model, meta)
         self.imgsz, self.conf, self.iou = imgsz, conf, iou
         self.input = self.session.get_inputs()[0].name
+        self.kinds = KindClassifier(kinds, threads) if kinds is not None else None
+        self.refine_masks = refine_masks
 
     def detect_frames(self, frames) -> list[list[Detection]]:
         """Detections in each RGB-D frame's colour image, all views in one batch."""
@@ -165,25 +182,54 @@ class Detector:
         for i, b in enumerate(boxes_in):
             batch[i, :, : b.shape[0], : b.shape[1]] = b.transpose(2, 0, 1) / 255.0
         out0, protos = self.session.run(None, {self.input: batch})
-        results = []
+        found = []  # per image: boxes (original pixels), scores, classes, masks
         for i, lb in enumerate(lbs):
             lb = Letterbox(lb.scale, (ph, pw), lb.shape_orig)
-            boxes, scores, cls, coeffs = decode(out0[i], len(self.names), self.conf, self.iou)
+            boxes, scores, cls, coeffs = decode(
+                out0[i], len(self.names), self.conf, self.iou, agnostic=self.kinds is not None
+            )
             masks = instance_masks(coeffs, protos[i], boxes, lb)
             H, W = lb.shape_orig
-            dets = []
-            for b, s, c, m in zip(boxes, scores, cls, masks):
-                kind = self.names[int(c)]
-                x0, y0, x1, y1 = np.clip(b / lb.scale, 0, [W, H, W, H])
-                dets.append(
+            boxes = np.clip(boxes / lb.scale, 0, [W, H, W, H])
+            if self.refine_masks:
+                masks, boxes = self._refined(images[i], masks, boxes)
+            found.append((boxes, scores, cls, masks))
+        names = self.names
+        if self.kinds is not None:
+            found, names = self._named_by_classifier(images, found), list(KINDS)
+        results = []
+        for boxes, scores, cls, masks in found:
+            results.append(
+                [
                     Detection(
-                        kind,
-                        material_of(kind),
-                        bin_of(kind),
+                        names[int(c)],
+                        material_of(names[int(c)]),
+                        bin_of(names[int(c)]),
                         float(s),
-                        (float(x0), float(y0), float(x1), float(y1)),
+                        tuple(float(v) for v in b),
                         m,
                     )
-                )
-            results.append(dets)
+                    for b, s, c, m in zip(boxes, scores, cls, masks)
+                ]
+            )
         return results
+
+    def _refined(self, image, masks, boxes):
+        # One item after another: a thread per item measured slower (37 against 29 ms a frame).
+        refined = [refine_mask(image, m, b) for m, b in zip(masks, boxes)]
+        if not refined:
+            return masks, boxes
+        return np.array([m for m, _ in refined]), np.array([b for _, b in refined], float)
+
+    def _named_by_classifier(self, images, found):
+        """Each item's kind from the classifier, all views' patches in one batch; its score the
+        detector's times the classifier's probability of that kind."""
+        patches = [self.kinds.patches(im, f[0], f[3]) for im, f in zip(images, found)]
+        p_all = self.kinds.probabilities(np.concatenate(patches))
+        out, start = [], 0
+        for boxes, scores, _, masks in found:
+            p = p_all[start : start + len(boxes)]
+            start += len(boxes)
+            cls = p.argmax(1)
+            out.append((boxes, scores * p[np.arange(len(p)), cls], cls, masks))
+        return out

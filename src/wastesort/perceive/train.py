@@ -1,4 +1,5 @@
-"""Train a YOLO11-seg detector from scratch on our synthetic data and export it to ONNX.
+"""Train a YOLO11-seg detector, or a YOLO11-cls kind classifier, from scratch on our synthetic
+data and export it to ONNX.
 
 Needs the `[train]` extra (Ultralytics + torch); nothing else in wastesort imports torch. It runs
 with no network: Ultralytics is kept offline, given a private config folder with sync off, and
@@ -65,6 +66,18 @@ def combined_data_yaml(sets: list[Path], workdir: Path) -> Path:
     return out
 
 
+def classify_folder(sets: list[Path]) -> Path:
+    """A classifier trains on one patch folder (`wastesort kind-crops`), train/ and val/ inside."""
+    if len(sets) != 1:
+        raise ConfigError("data", f"a classifier trains on one patch folder, got {len(sets)}")
+    for split in ("train", "val"):
+        if not (sets[0] / split).is_dir():
+            raise WastesortError(
+                f"{sets[0] / split}: not found; cut the patches with `wastesort kind-crops`"
+            )
+    return sets[0]
+
+
 def train(
     data: Path | list[Path],
     out: Path,
@@ -77,9 +90,10 @@ def train(
     hours: float | None = None,
 ) -> TrainResult:
     """`hours` caps the wall time; Ultralytics then fits its learning-rate schedule to it.
-    `model` is an architecture yaml (from scratch) or one of our own .pt checkpoints; `data`
-    one dataset folder or several, pooled."""
-    data_yaml = combined_data_yaml([data] if isinstance(data, Path) else list(data), workdir)
+    `model` is an architecture yaml (from scratch) or one of our own .pt checkpoints: a -seg one
+    trains a detector on `wastesort dataset` folders (several are pooled), a -cls one a kind
+    classifier on a `wastesort kind-crops` folder."""
+    sets = [data] if isinstance(data, Path) else list(data)
     if epochs < 1:
         raise ConfigError("epochs", f"must be >= 1, got {epochs}")
     if imgsz % 32:
@@ -96,8 +110,12 @@ def train(
     settings.update({"sync": False})
     t0 = time.perf_counter()
     net = YOLO(model)
+    if net.task == "classify":
+        data_arg = classify_folder(sets)
+    else:
+        data_arg = combined_data_yaml(sets, workdir)
     net.train(
-        data=str(data_yaml),
+        data=str(data_arg),
         epochs=epochs,
         imgsz=imgsz,
         batch=batch,
