@@ -107,7 +107,8 @@ def instance_masks(coeffs: np.ndarray, protos: np.ndarray, boxes: np.ndarray, lb
 
     The mask logits are upsampled first and cut to the box at full resolution: cutting at the
     prototypes' 1/4 scale, then upsampling, blurs a few pixels off every side the box bounds
-    (class-agnostic mask mAP75 on the seed-99 test set 0.32 that way, 0.43 this way)."""
+    (class-agnostic mask mAP75 on the first 150 seed-99 test images: 0.32 that way, 0.43 this
+    way)."""
     n = len(coeffs)
     H, W = lb.shape_orig
     if n == 0:
