@@ -56,8 +56,8 @@ def evaluate(
     with contextlib.redirect_stdout(io.StringIO()):
         gt = COCO(str(ann))
     images = gt.loadImgs(gt.getImgIds())
-    # Latency is timed on what a station runs, in a pass of its own: two onnxruntime sessions
-    # taking turns slow each other down (each one's idle threads spin for a while).
+    # Latency is timed on what a station runs (its conf), in a pass of its own: the metrics'
+    # pass keeps up to 100 candidates a frame, which no station would refine and name.
     runtime, latency = Detector(model, imgsz=imgsz, kinds=kinds, refine_masks=refine), []
     for img in images:
         rgb = iio.imread(data / img["file_name"])[..., :3]
