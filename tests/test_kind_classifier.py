@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from wastesort.errors import WastesortError
-from wastesort.perceive.kind_classifier import SHIPPED_KINDS_MODEL, KindClassifier
+from wastesort.perceive.kind_classifier import KindClassifier
 from wastesort.perceive.kind_crops import FADE, MARGIN, PAD_GREY, item_crop
+from wastesort.perceive.onnx_model import SHIPPED_DETECTOR, SHIPPED_KINDS_MODEL
 from wastesort.world.taxonomy import KINDS
 
-DETECTOR = Path(__file__).resolve().parents[1] / "models" / "garbagenet-yolo11n-seg-320.onnx"
+DETECTOR = SHIPPED_DETECTOR
 
 
 def test_a_patch_centres_the_box_pads_with_grey_and_fades_what_is_off_the_mask():

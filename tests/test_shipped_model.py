@@ -7,18 +7,17 @@ the recall it was measured at, so a worse model cannot ship unnoticed; raise REC
 each better model until it is the target.
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from wastesort import stations
 from wastesort.dataset.generate import SENSOR_CAMERAS
 from wastesort.perceive.detector import Detector
+from wastesort.perceive.onnx_model import SHIPPED_DETECTOR
 from wastesort.sense.camera import RGBDCamera
 from wastesort.world.config_file import station_layout
 
-MODEL = Path(__file__).resolve().parents[1] / "models" / "garbagenet-yolo11n-seg-320.onnx"
+MODEL = SHIPPED_DETECTOR
 RECALL_FLOOR = 0.7  # the shipped model: 12 of 16 (0.75); see the module docstring
 KIND_FLOOR = 0.8  # of the items found, the share named right: 11 of 12 with the kind classifier
 

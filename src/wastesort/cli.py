@@ -18,6 +18,7 @@ from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from wastesort.errors import ConfigError, WastesortError  # noqa: E402
+from wastesort.perceive.onnx_model import SHIPPED_DETECTOR, SHIPPED_KINDS_MODEL  # noqa: E402
 
 app = typer.Typer(
     add_completion=False,
@@ -173,10 +174,6 @@ def kind_crops(
     console.print(f"{made} patches written to {out}")
 
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "models" / "garbagenet-yolo11n-seg-320.onnx"
-DEFAULT_KINDS = DEFAULT_MODEL.with_name("garbagenet-kinds-cls-64.onnx")
-
-
 def kinds_model(value: str) -> Path | None:
     """--kinds: a kind classifier's ONNX file, or `detector` for the detector's own classes."""
     return None if value == "detector" else Path(value)
@@ -193,7 +190,7 @@ def train(
         help="Dataset folder made by `wastesort dataset` (repeat to pool several), or for a"
         " classifier one `kind-crops` folder.",
     ),
-    out: Path = typer.Option(DEFAULT_MODEL, help="ONNX file to write."),
+    out: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX file to write."),
     epochs: int = typer.Option(60),
     imgsz: int = typer.Option(320, help="Network input size (multiple of 32)."),
     batch: int = typer.Option(16),
@@ -219,8 +216,8 @@ def train(
 @user_errors
 def eval_detector(
     data: Path = typer.Option(..., help="Dataset folder with coco_<split>.json."),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX model."),
-    kinds: str = typer.Option(str(DEFAULT_KINDS), help=KINDS_HELP),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX model."),
+    kinds: str = typer.Option(str(SHIPPED_KINDS_MODEL), help=KINDS_HELP),
     refine: bool = typer.Option(True, help="Move each mask's outline onto the image's edges."),
     split: str = typer.Option(
         "test", help="train | val | test | all (a fresh set made to test on)."
@@ -245,8 +242,8 @@ def eval_detector(
 def detect(
     images: list[Path] = typer.Argument(..., help="JPEG or PNG images, any size."),
     out: Path | None = typer.Option(None, help="Folder for annotated copies."),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX model."),
-    kinds: str = typer.Option(str(DEFAULT_KINDS), help=KINDS_HELP),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX model."),
+    kinds: str = typer.Option(str(SHIPPED_KINDS_MODEL), help=KINDS_HELP),
     conf: float = typer.Option(0.35, help="Least detector score of an item kept."),
     imgsz: int = typer.Option(320),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
@@ -422,7 +419,7 @@ def run_station(
     config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     out: Path | None = typer.Option(None, help="Folder for summary, events, plots (and video)."),
     video: bool = typer.Option(False, "--video", help="Also write run.mp4 (overhead + side)."),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
     vlm_base_url: str | None = typer.Option(None, help="OpenAI-compatible endpoint."),
     vlm_api_key: str | None = typer.Option(None, help="Key for the endpoint."),
@@ -519,7 +516,7 @@ def bench_perception(
     seed: int = typer.Option(1000, help="Use seeds the detector was not trained on."),
     classifier: str = typer.Option("detector", help="detector | vlm | oracle"),
     masks: str = typer.Option("model", help="model (the detector's) | truth (the simulator's)"),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
     vlm_base_url: str | None = typer.Option(
         None, help="OpenAI-compatible endpoint; else $OPENAI_BASE_URL."
@@ -556,7 +553,7 @@ def bench_grasp(
     trials: int = typer.Option(20, help="Picks, each in a new scene (the same scenes per method)."),
     seed: int = typer.Option(2000),
     masks: str = typer.Option("truth", help="truth (the simulator's) | model (the detector's)"),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector, with --masks model."),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector, with --masks model."),
     force: float = typer.Option(3.0, help="Grip force to close to, N."),
     workers: int = typer.Option(1, help="Processes running trials in parallel."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
@@ -677,7 +674,7 @@ def bench_run(
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
     item_velocity: str = typer.Option("belt", help="belt | own"),
     config: Path | None = typer.Option(None, help=LAYOUT_HELP),
-    model: Path = typer.Option(DEFAULT_MODEL, help="ONNX detector."),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Episodes of the main job in a process pool, resumable; means with 95 % intervals."""

@@ -16,7 +16,7 @@ from pycocotools.cocoeval import COCOeval
 
 from wastesort.errors import WastesortError
 from wastesort.perceive.detector import Detector
-from wastesort.perceive.kind_classifier import SHIPPED_KINDS_MODEL
+from wastesort.perceive.onnx_model import SHIPPED_KINDS_MODEL
 from wastesort.world.taxonomy import KINDS
 
 

@@ -22,9 +22,9 @@ import cv2
 import numpy as np
 
 from wastesort.errors import ConfigError
-from wastesort.perceive.kind_classifier import SHIPPED_KINDS_MODEL, KindClassifier
+from wastesort.perceive.kind_classifier import KindClassifier
 from wastesort.perceive.mask_refine import refine_mask
-from wastesort.perceive.onnx_model import class_names, open_session
+from wastesort.perceive.onnx_model import SHIPPED_KINDS_MODEL, class_names, open_session
 from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
 
 STRIDE = 32

@@ -14,10 +14,6 @@ from wastesort.perceive.kind_crops import item_crop
 from wastesort.perceive.onnx_model import class_names, open_session
 from wastesort.world.taxonomy import KINDS
 
-SHIPPED_KINDS_MODEL = (
-    Path(__file__).resolve().parents[3] / "models" / "garbagenet-kinds-cls-64.onnx"
-)
-
 
 class KindClassifier:
     def __init__(self, model: Path, threads: int = 2):

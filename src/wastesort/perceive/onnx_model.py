@@ -8,6 +8,10 @@ from pathlib import Path
 from wastesort.errors import WastesortError
 from wastesort.world.taxonomy import KINDS
 
+MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
+SHIPPED_DETECTOR = MODELS_DIR / "garbagenet-yolo11n-seg-320.onnx"
+SHIPPED_KINDS_MODEL = MODELS_DIR / "garbagenet-kinds-cls-64.onnx"
+
 
 def open_session(model: Path, threads: int):
     """(session, metadata) for an ONNX file; a missing or corrupt file is a one-line error."""
