@@ -38,6 +38,17 @@ def test_decode_keeps_the_best_of_overlaps_per_class_and_drops_low_scores():
     assert coeffs.shape == (3, 32)
 
 
+def test_agnostic_decode_scores_the_chance_of_any_item_and_suppresses_across_classes():
+    out0 = _candidates([(50, 50, 20, 20, 3, 0.2, 0), (52, 50, 20, 20, 5, 0.5, 1)])
+    out0[4 + 7, 0] = 0.2  # the first candidate's evidence is split over two kinds
+    boxes, scores, cls, _ = decode(out0, C, conf=0.25, iou=0.5, agnostic=True)
+    assert cls.tolist() == [5]  # the overlap of another class is suppressed
+    np.testing.assert_allclose(scores, [0.5], rtol=1e-6)
+    boxes, scores, cls, _ = decode(out0[:, :1], C, conf=0.25, iou=0.5, agnostic=True)
+    np.testing.assert_allclose(scores, [1 - 0.8 * 0.8], rtol=1e-6)  # kept, though each is < 0.25
+    assert len(decode(out0[:, :1], C, conf=0.25, iou=0.5)[0]) == 0  # class-aware: dropped
+
+
 def test_nms_suppresses_by_iou():
     boxes = np.array([[0, 0, 10, 10], [1, 1, 11, 11], [20, 20, 30, 30]], float)
     assert nms(boxes, np.array([0.5, 0.9, 0.3]), 0.5).tolist() == [1, 2]

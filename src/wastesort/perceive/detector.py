@@ -10,7 +10,8 @@ outline is moved onto the image's edges (`mask_refine`) and its box is the refin
 
 With a kind classifier (`kind_classifier.KindClassifier`), the detector only says where items are:
 suppression runs across classes, and each kept item's kind is the classifier's reading of its
-full-resolution patch, its score the detector's times the classifier's probability of that kind.
+full-resolution patch, its score the detector's times the classifier's probability of that kind
+to the power KIND_CONFIDENCE_POWER.
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ from wastesort.perceive.onnx_model import SHIPPED_KINDS_MODEL, class_names, open
 from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
 
 STRIDE = 32
+# An item the classifier is unsure of is more often misnamed than one the detector is unsure of
+# is a false find: weighing the kind's probability more ranks those lower. Chosen on the
+# training sets' validation images (`docs/BENCHMARKS.md`), never on a test set.
+KIND_CONFIDENCE_POWER = 3.0
 
 
 @dataclass(frozen=True)
@@ -87,11 +92,18 @@ def decode(
     agnostic: bool = False,
 ):
     """One image's candidates (4 + C + 32, N) → xyxy boxes, scores, classes, mask coefficients.
-    `agnostic`: suppress overlaps whatever their classes (when a classifier names the kinds)."""
+    `agnostic` (when a classifier names the kinds): a candidate's score is the chance that it is
+    some item, 1 − Π(1 − s_c) over its class scores, and overlaps are suppressed whatever their
+    classes."""
     pred = out0.T
     scores_all = pred[:, 4 : 4 + n_classes]
     cls = scores_all.argmax(1)
-    score = scores_all[np.arange(len(pred)), cls]
+    if agnostic:
+        # The per-class sigmoids split an item's evidence over the kinds the detector confuses;
+        # the best one alone left a quarter of the seed-97 test items under conf 0.25.
+        score = 1.0 - np.prod(1.0 - scores_all, axis=1)
+    else:
+        score = scores_all[np.arange(len(pred)), cls]
     keep = score > conf
     pred, cls, score = pred[keep], cls[keep], score[keep]
     cx, cy, w, h = pred[:, 0], pred[:, 1], pred[:, 2], pred[:, 3]
@@ -224,7 +236,7 @@ class Detector:
 
     def _named_by_classifier(self, images, found):
         """Each item's kind from the classifier, all views' patches in one batch; its score the
-        detector's times the classifier's probability of that kind."""
+        detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER."""
         patches = [self.kinds.patches(im, f[0], f[3]) for im, f in zip(images, found)]
         p_all = self.kinds.probabilities(np.concatenate(patches))
         out, start = [], 0
@@ -232,5 +244,6 @@ class Detector:
             p = p_all[start : start + len(boxes)]
             start += len(boxes)
             cls = p.argmax(1)
-            out.append((boxes, scores * p[np.arange(len(p)), cls], cls, masks))
+            p_kind = p[np.arange(len(p)), cls]
+            out.append((boxes, scores * p_kind**KIND_CONFIDENCE_POWER, cls, masks))
         return out

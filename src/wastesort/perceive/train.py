@@ -110,10 +110,19 @@ def train(
     settings.update({"sync": False})
     t0 = time.perf_counter()
     net = YOLO(model)
+    options = {}
     if net.task == "classify":
         data_arg = classify_folder(sets)
+        # Our patches are already jittered in place and scale (`kind-crops`); ImageNet's random
+        # resized crop on top stretches them by up to 4/3, and length against width is what
+        # tells a drink can from an aerosol can, the pair the classifier confused most.
+        options["scale"] = 0.0
     else:
         data_arg = combined_data_yaml(sets, workdir)
+    if model.endswith(".pt"):
+        # Training on from our checkpoint: a restart at the full rate with warm-up undid the
+        # first 8 of 18 epochs (validation top-1 0.818 → 0.623 → 0.870 at the end).
+        options |= {"optimizer": "SGD", "lr0": 0.002, "warmup_epochs": 0.0}
     net.train(
         data=str(data_arg),
         epochs=epochs,
@@ -130,6 +139,7 @@ def train(
         workers=2,
         cache="ram",  # a CPU run would otherwise spend a good part of each epoch decoding PNGs
         **({"time": hours} if hours else {}),
+        **options,
     )
     epochs_run = net.trainer.epoch + 1  # fewer than asked when `hours` stopped it
     best = workdir.resolve() / "train" / "weights" / "best.pt"
