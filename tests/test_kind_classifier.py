@@ -100,6 +100,16 @@ def test_the_shipped_classifier_is_small_and_gives_a_distribution_per_box():
     assert kc.probabilities(kc.patches(rgb, [], [])).shape == (0, len(KINDS))
 
 
+def test_the_mirrored_reading_averages_a_patch_and_its_mirror_image():
+    rng = np.random.default_rng(3)
+    patches = rng.integers(0, 255, (3, 64, 64, 3), np.uint8)
+    plain = KindClassifier(SHIPPED_KINDS_MODEL, mirrored=False)
+    both = KindClassifier(SHIPPED_KINDS_MODEL).probabilities(patches)
+    mirror = plain.probabilities(np.ascontiguousarray(patches[:, :, ::-1]))
+    np.testing.assert_allclose(both, (plain.probabilities(patches) + mirror) / 2, atol=1e-5)
+    assert not np.allclose(mirror, plain.probabilities(patches), atol=1e-3)  # it reads both
+
+
 def test_detect_names_a_missing_kind_classifier_in_one_line(tmp_path):
     img = tmp_path / "x.png"
     iio.imwrite(img, np.zeros((20, 20, 3), np.uint8))

@@ -1,10 +1,8 @@
 """The shipped detector (with its mask refinement and kind classifier), run the way users run it
 (onnxruntime, no torch), on freshly rendered scenes with seeds its training data never used.
 
-The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped today does not
-reach it (see models/MODEL_CARD.md for what it does reach). This test holds the shipped model to
-the recall it was measured at, so a worse model cannot ship unnoticed; raise RECALL_FLOOR with
-each better model until it is the target.
+The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped today finds 14
+of these 16 items (0.875) and names 13 of the 14 right (models/MODEL_CARD.md has the rest).
 """
 
 import numpy as np
@@ -18,8 +16,8 @@ from wastesort.sense.camera import RGBDCamera
 from wastesort.world.config_file import station_layout
 
 MODEL = SHIPPED_DETECTOR
-RECALL_FLOOR = 0.7  # the shipped model: 12 of 16 (0.75); see the module docstring
-KIND_FLOOR = 0.8  # of the items found, the share named right: 11 of 12 with the kind classifier
+RECALL_FLOOR = 0.8  # the issue's target; the shipped model: 14 of 16
+KIND_FLOOR = 0.85  # of the items found, the share named right: 13 of 14 with the kind classifier
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +65,26 @@ def test_the_shipped_model_finds_the_items_in_rendered_scenes(detector):
     assert total >= 10
     assert found / total >= RECALL_FLOOR, f"recall {found}/{total}, kind right {right_kind}"
     assert right_kind / found >= KIND_FLOOR, f"kind right {right_kind}/{found}"
+
+
+def test_detect_keeps_only_items_whose_reported_score_passes_conf(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    import imageio.v3 as iio
+
+    frame, _ = next(_frames("pedestals", 7001))
+    iio.imwrite(tmp_path / "scene.png", frame.rgb)
+
+    def scores(conf: float) -> list[float]:
+        args = [sys.executable, "-m", "wastesort.cli", "detect", str(tmp_path / "scene.png"),
+                "--json", "--conf", str(conf)]  # fmt: skip
+        r = subprocess.run(args, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return sorted(d["score"] for d in json.loads(r.stdout)["images"][0]["detections"])
+
+    low = scores(0.25)
+    assert len(low) >= 2 and min(low) >= 0.25
+    cut = (low[0] + low[1]) / 2  # between the two lowest reported scores
+    assert scores(cut) == low[1:]

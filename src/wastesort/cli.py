@@ -244,7 +244,7 @@ def detect(
     out: Path | None = typer.Option(None, help="Folder for annotated copies."),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX model."),
     kinds: str = typer.Option(str(SHIPPED_KINDS_MODEL), help=KINDS_HELP),
-    conf: float = typer.Option(0.35, help="Least detector score of an item kept."),
+    conf: float = typer.Option(0.35, help="Least score of an item kept, as reported."),
     imgsz: int = typer.Option(320),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -263,6 +263,9 @@ def detect(
             raise WastesortError(f"{path}: not a readable image ({e})") from None
         rgb = np.dstack([rgb] * 3) if rgb.ndim == 2 else rgb[..., :3]
         (found,) = detector.detect([rgb.astype(np.uint8)])
+        # With a kind classifier the reported score is lower than the one candidates pass
+        # (`Detector` docs); the threshold a user sets is on what they are shown.
+        found = [d for d in found if d.score >= conf]
         report.append(
             {
                 "path": str(path),
