@@ -117,12 +117,13 @@ def train(
         # resized crop on top stretches them by up to 4/3, and length against width is what
         # tells a drink can from an aerosol can, the pair the classifier confused most.
         options["scale"] = 0.0
+        if model.endswith(".pt"):
+            # Training on from our checkpoint: a restart at the full rate with warm-up undid the
+            # first 8 of 18 epochs (validation top-1 0.818 → 0.623 → 0.870 at the end). Only
+            # measured for the classifier; a detector trains on with Ultralytics' own choice.
+            options |= {"optimizer": "SGD", "lr0": 0.002, "warmup_epochs": 0.0}
     else:
         data_arg = combined_data_yaml(sets, workdir)
-    if model.endswith(".pt"):
-        # Training on from our checkpoint: a restart at the full rate with warm-up undid the
-        # first 8 of 18 epochs (validation top-1 0.818 → 0.623 → 0.870 at the end).
-        options |= {"optimizer": "SGD", "lr0": 0.002, "warmup_epochs": 0.0}
     net.train(
         data=str(data_arg),
         epochs=epochs,
