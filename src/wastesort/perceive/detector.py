@@ -9,9 +9,10 @@ its box, upsampled, un-letterboxed to the original image and thresholded at 0.5;
 outline is moved onto the image's edges (`mask_refine`) and its box is the refined outline's.
 
 With a kind classifier (`kind_classifier.KindClassifier`), the detector only says where items are:
-suppression runs across classes, and each kept item's kind is the classifier's reading of its
-full-resolution patch, its score the detector's times the classifier's probability of that kind
-to the power KIND_CONFIDENCE_POWER.
+a candidate passes `conf` on its chance of being some item (`decode`, `agnostic`), suppression
+runs across classes, and each kept item's kind is the classifier's reading of its full-resolution
+patch, its score that chance times the classifier's probability of the kind to the power
+KIND_CONFIDENCE_POWER.
 """
 
 from __future__ import annotations
