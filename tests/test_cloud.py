@@ -8,9 +8,12 @@ from wastesort.sense.cloud import (
     Plane,
     above_plane,
     back_project,
+    back_project_grid,
+    mask_window,
     normals,
     plane_from_points,
     ransac_plane,
+    remove_grid_outliers,
     remove_outliers,
     voxel_down,
 )
@@ -59,6 +62,52 @@ def test_outlier_removal_drops_far_points_only():
     kept = remove_outliers(np.vstack([blob, far]))
     assert len(kept) >= 480
     assert np.abs(kept).max() < 0.1
+
+
+def test_the_organized_cloud_holds_the_same_points_in_pixel_order():
+    rng = np.random.default_rng(1)
+    K = intrinsics(60.0, 64, 48)
+    depth = rng.uniform(1.0, 2.0, (48, 64)).astype(np.float32)
+    depth[20, 30] = np.nan
+    mask = np.zeros((48, 64), bool)
+    mask[10:30, 25:40] = True
+    mask[47, 63] = True  # a far pixel stretches the window to the image corner
+    X_WC = _looking_down(2.5)
+    grid = back_project_grid(depth, mask, K, X_WC)
+    assert grid.shape == (38, 39, 3)  # rows 10..47, columns 25..63
+    points = grid[np.isfinite(grid[..., 2])]
+    np.testing.assert_allclose(points, back_project(depth, mask, K, X_WC))
+    assert mask_window(np.zeros_like(mask)) is None
+    assert back_project_grid(depth, np.zeros_like(mask), K, X_WC).size == 0
+
+
+def test_grid_outlier_removal_drops_flying_pixels_and_lone_points():
+    K = intrinsics(60.0, 64, 48)
+    depth = np.full((48, 64), 2.0, np.float32)
+    depth[24, 32] = 1.2  # a flying pixel: its neighbours lie 0.8 m behind it
+    depth[5, 50] = 1.9  # a lone pixel: nothing of the mask around it
+    mask = np.zeros((48, 64), bool)
+    mask[15:35, 20:45] = True
+    mask[5, 50] = True
+    grid = back_project_grid(depth, mask, K, _looking_down(2.0))
+    kept = remove_grid_outliers(grid)
+    assert len(kept) == 20 * 25 - 1
+    np.testing.assert_allclose(kept[:, 2], 0.0, atol=1e-6)  # only floor points are left
+    assert remove_grid_outliers(np.full((3, 3, 3), np.nan)).shape == (0, 3)
+
+
+def test_grid_outlier_removal_keeps_both_sides_of_a_step_in_the_object():
+    K = intrinsics(60.0, 64, 48)
+    depth = np.full((48, 64), 2.0, np.float32)
+    depth[:, 32:] = 1.7  # a box's top beside the floor, one mask
+    mask = np.zeros((48, 64), bool)
+    mask[15:35, 20:45] = True
+    grid = back_project_grid(depth, mask, K, _looking_down(2.0))
+    kept = remove_grid_outliers(grid)
+    on_top = np.isclose(kept[:, 2], 0.3, atol=1e-5)
+    assert on_top.sum() >= 0.97 * 20 * 13 and (~on_top).sum() >= 0.97 * 20 * 12
+    # The k-d tree rule on the same points drops more of the outline of a grid this regular.
+    assert len(kept) >= len(remove_outliers(grid[np.isfinite(grid[..., 2])]))
 
 
 def test_normals_of_a_plane_point_to_the_eye():

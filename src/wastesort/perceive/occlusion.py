@@ -14,6 +14,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from wastesort.sense.cloud import mask_window
+
 # More than this share of the outline hidden, and a view's centre and extent are not the object's:
 # on the conveyor, 8 of 9 grasps on such items missed against 15 of 103 on the rest (four 2-minute
 # episodes, seeds 7000-7003).
@@ -28,9 +30,8 @@ def occluded_fraction(
         return 1.0
     # Only the mask's box and a margin matter: crop, and remember where the image ends.
     h, wd = mask.shape
-    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-    r0, r1 = max(rows[0] - reach_px - 1, 0), min(rows[-1] + reach_px + 2, h)
-    c0, c1 = max(cols[0] - reach_px - 1, 0), min(cols[-1] + reach_px + 2, wd)
+    rs, cs = mask_window(mask, reach_px + 1)
+    r0, r1, c0, c1 = rs.start, rs.stop, cs.start, cs.stop
     at_edge = np.zeros((r1 - r0, c1 - c0), bool)
     at_edge[: max(reach_px - r0, 0), :] = True
     at_edge[max(h - reach_px - r0, 0) :, :] = True

@@ -15,7 +15,14 @@ import cv2
 import numpy as np
 
 from wastesort.sense.camera import RGBDFrame
-from wastesort.sense.cloud import Plane, back_project, ransac_plane, remove_outliers
+from wastesort.sense.cloud import (
+    Plane,
+    back_project,
+    back_project_grid,
+    mask_window,
+    ransac_plane,
+    remove_grid_outliers,
+)
 from wastesort.world.taxonomy import Bin, Material
 
 from .classify import MaterialClassifier
@@ -65,13 +72,15 @@ def observe(
     frame: RGBDFrame, mask: np.ndarray, support: Plane, s: PerceptionSettings
 ) -> np.ndarray:
     """The object's cloud in W from one view: eroded mask, off the support, outliers removed."""
-    if s.erode_px:
+    window = mask_window(mask, s.erode_px + 1)
+    if s.erode_px and window is not None:
         k = np.ones((2 * s.erode_px + 1,) * 2, np.uint8)
-        eroded = cv2.erode(mask.astype(np.uint8), k).astype(bool)
+        eroded = np.zeros_like(mask)
+        eroded[window] = cv2.erode(mask[window].astype(np.uint8), k).astype(bool)
         mask = eroded if eroded.sum() >= s.min_points else mask
-    p_W = back_project(frame.depth, mask, frame.K, frame.X_WC)
-    p_W = p_W[support.height(p_W) > s.support_margin_m]
-    return remove_outliers(p_W)
+    grid_W = back_project_grid(frame.depth, mask, frame.K, frame.X_WC)
+    grid_W[~(support.height(grid_W) > s.support_margin_m)] = np.nan
+    return remove_grid_outliers(grid_W)
 
 
 def perceive(

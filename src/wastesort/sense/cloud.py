@@ -12,23 +12,64 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
-def back_project(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, X_WC: np.ndarray):
-    """World points (N, 3) of the mask's pixels whose depth is finite and positive."""
-    v, u = np.nonzero(mask & np.isfinite(depth) & (depth > 0))
-    z = depth[v, u].astype(float)
-    p_C = np.stack([(u + 0.5 - K[0, 2]) * z / K[0, 0], (v + 0.5 - K[1, 2]) * z / K[1, 1], z], 1)
+def mask_window(mask: np.ndarray, pad: int = 0) -> tuple[slice, slice] | None:
+    """Rows and columns of the mask's bounding box grown by `pad` pixels, clipped to the image;
+    None for an empty mask. An item covers a few thousand of a frame's 300 000 pixels, so
+    per-pixel work is done inside this window."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if len(rows) == 0:
+        return None
+    h, w = mask.shape
+    return (
+        slice(max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, h)),
+        slice(max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, w)),
+    )
+
+
+def _world_points(u, v, z, K: np.ndarray, X_WC: np.ndarray) -> np.ndarray:
+    p_C = np.stack([(u + 0.5 - K[0, 2]) * z / K[0, 0], (v + 0.5 - K[1, 2]) * z / K[1, 1], z], -1)
     return p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
 
 
+def back_project(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, X_WC: np.ndarray):
+    """World points (N, 3) of the mask's pixels whose depth is finite and positive."""
+    window = mask_window(mask)
+    if window is None:
+        return np.zeros((0, 3))
+    rs, cs = window
+    d = depth[rs, cs]
+    v, u = np.nonzero(mask[rs, cs] & np.isfinite(d) & (d > 0))
+    return _world_points(u + cs.start, v + rs.start, d[v, u].astype(float), K, X_WC)
+
+
+def back_project_grid(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, X_WC: np.ndarray):
+    """The mask's pixels as world points kept in their image layout (an organized cloud):
+    (h, w, 3) over the mask's window, NaN off the mask and where depth is not finite and
+    positive. Pixel neighbours are then cloud neighbours, with no search."""
+    window = mask_window(mask)
+    if window is None:
+        return np.full((0, 0, 3), np.nan)
+    rs, cs = window
+    d = depth[rs, cs].astype(float)
+    z = np.where(mask[rs, cs] & np.isfinite(d) & (d > 0), d, np.nan)
+    v, u = np.mgrid[rs, cs]
+    return _world_points(u, v, z, K, X_WC)
+
+
 def voxel_down(p: np.ndarray, voxel: float) -> np.ndarray:
-    """One point per occupied voxel of edge `voxel`: the mean of the points that fall in it."""
+    """One point per occupied voxel of edge `voxel`: the mean of the points that fall in it, in
+    the order of the voxels' (x, y, z) indices."""
     if len(p) == 0:
         return p
     keys = np.floor(p / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    out = np.zeros((len(counts), 3))
-    np.add.at(out, inverse.ravel(), p)
-    return out / counts[:, None]
+    keys -= keys.min(0)
+    span = keys.max(0) + 1
+    # One integer per voxel that sorts as its (x, y, z) row would: np.unique over rows is ~10×
+    # slower, and this runs on every view's cloud in every perception step.
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    sums = [np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)]
+    return np.stack(sums, 1) / counts[:, None]
 
 
 def remove_outliers(p: np.ndarray, k: int = 16, std_ratio: float = 2.0) -> np.ndarray:
@@ -39,6 +80,35 @@ def remove_outliers(p: np.ndarray, k: int = 16, std_ratio: float = 2.0) -> np.nd
     d, _ = cKDTree(p).query(p, k + 1)
     mean_d = d[:, 1:].mean(1)
     return p[mean_d <= mean_d.mean() + std_ratio * mean_d.std()]
+
+
+def remove_grid_outliers(grid: np.ndarray, k: int = 4, std_ratio: float = 2.0) -> np.ndarray:
+    """`remove_outliers` for an organized cloud (`back_project_grid`, NaN where no point): a
+    point's k nearest neighbours are taken among its 8 pixel neighbours, so there is no k-d tree
+    to build or search. The nearest k, not all 8: a point beside a depth step in the object (a
+    cup's rim over its inside) has half its pixel neighbours across the step, yet it is no
+    outlier. Returns the kept points (N, 3) in row-major pixel order; a point with no
+    neighbour is dropped."""
+    valid = np.isfinite(grid[..., 2])
+    if not valid.any():
+        return np.zeros((0, 3))
+    h, w = valid.shape
+    padded = np.pad(grid, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan)
+    shifts = [(dv, du) for dv in (-1, 0, 1) for du in (-1, 0, 1) if dv or du]
+    dist = np.stack(
+        [
+            np.linalg.norm(padded[1 + dv : 1 + dv + h, 1 + du : 1 + du + w] - grid, axis=-1)
+            for dv, du in shifts
+        ]
+    )[:, valid]
+    nearest = np.sort(np.where(np.isfinite(dist), dist, np.inf), axis=0)[:k]
+    seen = np.isfinite(nearest)
+    alone = ~seen[0]
+    mean_d = np.where(seen, nearest, 0.0).sum(0) / np.maximum(seen.sum(0), 1)
+    if alone.all():
+        return np.zeros((0, 3))
+    limit = mean_d[~alone].mean() + std_ratio * mean_d[~alone].std()
+    return grid[valid][~alone & (mean_d <= limit)]
 
 
 def normals(p: np.ndarray, p_W_eye: np.ndarray, k: int = 16) -> np.ndarray:
