@@ -79,8 +79,7 @@ def observe(
         eroded[window] = cv2.erode(mask[window].astype(np.uint8), k).astype(bool)
         mask = eroded if eroded.sum() >= s.min_points else mask
     grid_W = back_project_grid(frame.depth, mask, frame.K, frame.X_WC)
-    # Written as not-above so that pixels already NaN (their height NaN) stay out too.
-    grid_W[~(support.height(grid_W) > s.support_margin_m)] = np.nan
+    grid_W[support.height(grid_W) <= s.support_margin_m] = np.nan
     return remove_grid_outliers(grid_W)
 
 
