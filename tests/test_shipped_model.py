@@ -5,9 +5,13 @@ The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped
 of these 16 items (0.875) and names 13 of the 14 right (models/MODEL_CARD.md has the rest).
 """
 
+import json
+
+import imageio.v3 as iio
 import numpy as np
 import pytest
 
+from test_cli import wastesort
 from wastesort import stations
 from wastesort.dataset.generate import SENSOR_CAMERAS
 from wastesort.perceive.detector import Detector
@@ -68,19 +72,11 @@ def test_the_shipped_model_finds_the_items_in_rendered_scenes(detector):
 
 
 def test_detect_keeps_only_items_whose_reported_score_passes_conf(tmp_path):
-    import json
-    import subprocess
-    import sys
-
-    import imageio.v3 as iio
-
     frame, _ = next(_frames("pedestals", 7001))
     iio.imwrite(tmp_path / "scene.png", frame.rgb)
 
     def scores(conf: float) -> list[float]:
-        args = [sys.executable, "-m", "wastesort.cli", "detect", str(tmp_path / "scene.png"),
-                "--json", "--conf", str(conf)]  # fmt: skip
-        r = subprocess.run(args, capture_output=True, text=True)
+        r = wastesort("detect", str(tmp_path / "scene.png"), "--json", "--conf", str(conf))
         assert r.returncode == 0, r.stderr
         return sorted(d["score"] for d in json.loads(r.stdout)["images"][0]["detections"])
 
