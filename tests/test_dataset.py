@@ -4,8 +4,10 @@ import json
 import subprocess
 import sys
 
+import imageio.v3 as imageio
 import numpy as np
 from pycocotools.coco import COCO
+from scipy import ndimage
 
 from wastesort.dataset.formats import image_annotations, split_of
 from wastesort.dataset.sensor_effects import SensorEffects, apply
@@ -82,12 +84,17 @@ def test_cli_generates_and_resumes(tmp_path):
 
 
 def test_bad_arguments_exit_2(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "wastesort.cli", "dataset", "--out", str(tmp_path), "--images", "0"],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 2 and r.stderr.startswith("wastesort: images:")
+    for args, field in (
+        (["--images", "0"], "images"),
+        (["--background-share", "1.5"], "background_share"),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "wastesort.cli", "dataset", "--out", str(tmp_path), *args],
+            capture_output=True,
+            text=True,
+        )
+        assert r.returncode == 2 and r.stderr.startswith(f"wastesort: {field}:")
+    assert not any(tmp_path.iterdir())
 
 
 def test_sensor_effects_degrade_the_image_but_not_the_items_under_a_new_background():
@@ -108,3 +115,27 @@ def test_sensor_effects_degrade_the_image_but_not_the_items_under_a_new_backgrou
     # Blur takes out most of the pixel-to-pixel contrast of a random image.
     contrast = [np.abs(np.diff(x.astype(int), axis=1)).mean() for x in (a, rgb)]
     assert contrast[0] < 0.5 * contrast[1]
+
+
+def test_background_share_swaps_the_floor_and_keeps_the_items(tmp_path):
+    from wastesort.dataset.generate import DatasetSpec, generate
+
+    renders = []
+    for share in (0.0, 1.0):
+        out = tmp_path / f"share{share}"
+        spec = DatasetSpec(out, 2, seed=4, stations=("conveyor",), width=160, height=120,
+                           max_items=5, background_share=share)  # fmt: skip
+        assert generate(spec, workers=1) == 2
+        renders.append({p.name: imageio.imread(p) for p in (out / "images").rglob("*.png")})
+    coco = COCO(str(tmp_path / "share0.0" / "coco_all.json"))
+    for img in coco.loadImgs(coco.getImgIds()):
+        name = img["file_name"].split("/")[-1]
+        items = np.zeros((img["height"], img["width"]), bool)
+        for a in coco.loadAnns(coco.getAnnIds(imgIds=img["id"])):
+            items |= coco.annToMask(a) > 0
+        diff = np.abs(renders[0][name].astype(int) - renders[1][name]).mean(-1)
+        assert diff[~items].mean() > 20  # every image got another background
+        # Inside the items (off their outlines, where blur mixes in the background) only the
+        # later effects differ: the swap draws from their stream, so their noise is another.
+        inside = ndimage.binary_erosion(items, iterations=2)
+        assert inside.any() and diff[inside].mean() < diff[~items].mean() / 2

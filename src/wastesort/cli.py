@@ -130,6 +130,9 @@ def dataset(
     sensor_effects: bool = typer.Option(
         True, help="Blur, noise, exposure, JPEG and other backgrounds on a share of the images."
     ),
+    background_share: float = typer.Option(
+        0.25, help="Of the images with sensor effects, the share given another background."
+    ),
 ) -> None:
     """Render labelled, domain-randomised detection data; rerun to finish an interrupted run."""
     from rich.progress import Progress
@@ -139,6 +142,7 @@ def dataset(
     spec = DatasetSpec(
         out, images, seed, tuple(station), max_items=max_items, width=width, height=height,
         sensor_effects=sensor_effects, frames_per_scene=frames_per_scene,
+        background_share=background_share,
     )  # fmt: skip
     spec.validate()
     with Progress(console=console) as bar:

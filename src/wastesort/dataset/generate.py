@@ -25,6 +25,7 @@ from wastesort.world.spawn import drop_items
 
 from . import sensor_effects
 from .formats import image_annotations, split_of
+from .sensor_effects import SensorEffects
 
 SENSOR_CAMERAS = {
     "conveyor": ("overhead",),
@@ -44,6 +45,9 @@ class DatasetSpec:
     width: int = 640
     height: int = 480
     sensor_effects: bool = True  # blur, noise, exposure, JPEG, other backgrounds on some images
+    # Of the images with sensor effects, the share whose floor and belt are swapped for a random
+    # pattern: the effect that costs the detector most (docs/BENCHMARKS.md).
+    background_share: float = SensorEffects.p_background
 
     def validate(self) -> None:
         if self.images < 1:
@@ -57,6 +61,8 @@ class DatasetSpec:
             raise ConfigError("frames_per_scene", f"must be >= 1, got {self.frames_per_scene}")
         if self.max_items < 1:
             raise ConfigError("max_items", f"must be >= 1, got {self.max_items}")
+        if not 0.0 <= self.background_share <= 1.0:
+            raise ConfigError("background_share", f"must be in [0, 1], got {self.background_share}")
 
 
 @dataclass(frozen=True)
@@ -146,6 +152,7 @@ def render_job(spec: DatasetSpec, job: SceneJob) -> int:
     cams = [
         RGBDCamera(st.scene.model, c, spec.width, spec.height) for c in SENSOR_CAMERAS[job.station]
     ]
+    effects = SensorEffects(p_background=spec.background_share)
     i, end = job.first_image, job.first_image + job.n_images
     while i < end:
         rearrange(st, job.station, rng, spec.max_items)
@@ -159,7 +166,7 @@ def render_job(spec: DatasetSpec, job: SceneJob) -> int:
                 rgb = frame.rgb
                 if spec.sensor_effects:  # its own stream: the scene's arrangements stay the same
                     rgb = sensor_effects.apply(
-                        rgb, frame.seg, np.random.default_rng([spec.seed, i])
+                        rgb, frame.seg, np.random.default_rng([spec.seed, i]), effects
                     )
                 _write(spec, name, split_of(i), rgb, frame.seg, st.scene.items)
             i += 1
