@@ -84,3 +84,21 @@ def test_detect_keeps_only_items_whose_reported_score_passes_conf(tmp_path):
     assert len(low) >= 2 and min(low) >= 0.25
     cut = (low[0] + low[1]) / 2  # between the two lowest reported scores
     assert scores(cut) == low[1:]
+
+
+def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
+    data = tmp_path / "set"
+    r = wastesort("dataset", "--out", str(data), "--images", "4", "--station", "pedestals",
+                  "--seed", "7004", "--workers", "1", "--max-items", "4")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = wastesort("eval-detector", "--data", str(data), "--split", "all", "--json")
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["images"] == 4 and got["latency_ms_median"] > 0
+    for key in ("box_map50", "box_map75", "mask_map50", "mask_map75", "mask_map50_95"):
+        assert 0.0 <= got[key] <= 1.0, key
+    # Found and outlined, whatever the kind: what the recall test asks, as an average precision.
+    assert got["box_map50_any_kind"] >= 0.6 and got["mask_map75_any_kind"] > 0.2
+    missing = wastesort("eval-detector", "--data", str(tmp_path / "none"), "--json")
+    assert missing.returncode == 2 and "coco_test.json" in missing.stderr
+    assert len(missing.stderr.strip().splitlines()) == 1

@@ -20,10 +20,13 @@ from wastesort.perceive.onnx_model import SHIPPED_KINDS_MODEL
 from wastesort.world.taxonomy import KINDS
 
 
-def _coco_eval(gt: COCO, dets: list[dict], iou_type: str) -> COCOeval:
+def _coco_eval(gt: COCO, dets: list[dict], iou_type: str, any_kind: bool = False) -> COCOeval:
+    """`any_kind`: a detection matches an item of whatever kind (how well items are found and
+    outlined, apart from how well they are named)."""
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints its tables
         dt = gt.loadRes(dets) if dets else COCO()
         ev = COCOeval(gt, dt, iou_type)
+        ev.params.useCats = int(not any_kind)
         ev.evaluate()
         ev.accumulate()
         ev.summarize()
@@ -85,6 +88,7 @@ def evaluate(
                 }
             )
     box, seg = _coco_eval(gt, dets, "bbox"), _coco_eval(gt, dets, "segm")
+    box_any, seg_any = _coco_eval(gt, dets, "bbox", True), _coco_eval(gt, dets, "segm", True)
     return {
         "box_map50": round(float(box.stats[1]), 4),
         "box_map75": round(float(box.stats[2]), 4),
@@ -92,6 +96,8 @@ def evaluate(
         "mask_map50": round(float(seg.stats[1]), 4),
         "mask_map75": round(float(seg.stats[2]), 4),
         "mask_map50_95": round(float(seg.stats[0]), 4),
+        "box_map50_any_kind": round(float(box_any.stats[1]), 4),
+        "mask_map75_any_kind": round(float(seg_any.stats[2]), 4),
         "per_class_ap": _per_class_ap(seg),
         "latency_ms_median": round(float(np.median(latency)), 2) if latency else None,
         "latency_ms_p95": round(float(np.percentile(latency, 95)), 2) if latency else None,
