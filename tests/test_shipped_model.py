@@ -2,7 +2,7 @@
 (onnxruntime, no torch), on freshly rendered scenes with seeds its training data never used.
 
 The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped today finds 14
-of these 16 items (0.875) and names 13 of the 14 right (models/MODEL_CARD.md has the rest).
+of these 16 items (0.875) and names all 14 right (models/MODEL_CARD.md has the rest).
 """
 
 import json
@@ -21,7 +21,7 @@ from wastesort.world.config_file import station_layout
 
 MODEL = SHIPPED_DETECTOR
 RECALL_FLOOR = 0.8  # the issue's target; the shipped model: 14 of 16
-KIND_FLOOR = 0.85  # of the items found, the share named right: 13 of 14 with the kind classifier
+KIND_FLOOR = 0.85  # of the items found, the share named right: 14 of 14 with the kind classifier
 
 
 @pytest.fixture(scope="module")
