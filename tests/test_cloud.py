@@ -15,6 +15,7 @@ from wastesort.sense.cloud import (
     ransac_plane,
     remove_grid_outliers,
     remove_outliers,
+    scene_points,
     voxel_down,
 )
 
@@ -141,3 +142,17 @@ def test_ransac_finds_the_support_plane_under_clutter():
     assert isinstance(plane, Plane)
     np.testing.assert_allclose(plane.n, tilt, atol=2e-3)
     assert inliers[:2000].mean() > 0.97 and inliers[2000:].mean() < 0.02
+
+
+def test_scene_points_keep_what_stands_on_the_support_near_the_target_only():
+    K = intrinsics(60.0, 64, 48)
+    depth = np.full((48, 64), 2.0, np.float32)  # the floor, z = 0
+    depth[20:28, 40:48] = 1.95  # a 5 cm guard to the side
+    floor = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    X_WC = _looking_down(2.0)
+    guard = back_project(depth, depth < 2.0, K, X_WC).mean(0)
+    near = scene_points(depth, K, X_WC, floor, guard + [-0.05, 0, 0], radius_m=0.2)
+    assert len(near) > 0
+    np.testing.assert_allclose(near[:, 2], 0.05, atol=1e-6)  # the floor itself is left out
+    far = scene_points(depth, K, X_WC, floor, guard + [-0.5, 0, 0], radius_m=0.2)
+    assert len(far) == 0

@@ -54,12 +54,18 @@ def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     st.drive.gripper.close(force_n)
     st.run(1.0)
     fl, fr, _, _ = st.drive.gripper.pad_forces(d)
-    # Held at its target: the servo alone would push at its force limit, about 49 N a pad.
-    assert abs(fl - force_n) <= 0.5 and abs(fr - force_n) <= 0.5
+    # Held at its target: the servo alone would push at its force limit, about 49 N a pad. The
+    # grip holds the lesser pad's force; the no-slip pass that runs while the pads hold leaves
+    # the two up to 2 N apart at 20 N (the can stands on the belt, which takes the difference).
+    assert abs(min(fl, fr) - force_n) <= max(0.5, 0.05 * force_n)
+    assert max(fl, fr) <= force_n * 1.1 + 0.5
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]
     _move_tcp_to(st, X_ready)
     assert st.scene.p_W(0)[2] > p_item[2] + 0.1  # lifted with the gripper
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]
+    assert st.scene.model.opt.noslip_iterations > 0  # while the pads hold
+    st.drive.gripper.open(d)
+    assert st.scene.model.opt.noslip_iterations == 0
 
 
 def test_empty_close_holds_nothing():
@@ -67,6 +73,7 @@ def test_empty_close_holds_nothing():
     st.drive.gripper.close(3.0)
     st.run(1.0)
     assert st.drive.gripper.held_body(st.scene.data) is None
+    assert st.scene.model.opt.noslip_iterations == 0  # pads on each other hold nothing
     d = st.scene.data
     assert d.ctrl[st.drive.gripper.act] == st.drive.gripper.pads.closed_ctrl  # ran to the end stop
 

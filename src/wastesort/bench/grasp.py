@@ -14,6 +14,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from wastesort import stations
@@ -28,6 +29,7 @@ from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, nearest_object, perceive
+from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
 from wastesort.stations.calibration import support_plane
 from wastesort.stations.pick import UNREACHABLE, pick
@@ -37,6 +39,7 @@ from wastesort.world.spawn import drop_items
 
 GRASP_STATIONS = ("pedestals", "conveyor")
 HEAP_MAX_ITEMS = 8  # the conveyor trials drop 1 to this many items in a heap under the arm
+HAND_REACH_M = 0.06  # the open 2F-85's outer half-width (51 mm) and a margin
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,7 @@ class Scene:
     item: int  # the target's item id, −1 if its masks show none
     support: object
     objects: list  # every FusedObject seen: the target's neighbours are obstacles
+    surroundings: np.ndarray | None = None  # all the cameras see on the support near the target
 
 
 def build_heap(seed: int, items: int | None = None):
@@ -122,20 +126,45 @@ def scene(
     seen = perceive(frames, det, DetectorClassifier(), PerceptionSettings(support=support))
     p_hand = st.drive.state.X_WG(sc.data)[:3, 3]  # nearest to the hand: the shortest reach
     target = nearest_object(seen.objects, p_hand)
-    item = -1
+    item, around = -1, None
     if target is not None:
         item = observed_item(target.object.views[0], frames)
-    return Scene(st, target, item, support, seen.objects)
+        p = target.object.p_W
+        c = p.mean(0)
+        # As far as an open hand on the target can reach: its half-width past the far end.
+        r = float(np.linalg.norm((p - c)[:, :2], axis=1).max()) + HAND_REACH_M
+        around = np.vstack(
+            [
+                scene_points(f.depth, f.K, f.X_WC, support, c, r, leave_out=own_pixels(target, f))
+                for f in frames
+                if f is not None
+            ]
+        )
+    return Scene(st, target, item, support, seen.objects, around)
+
+
+def own_pixels(target, frame, grow_px: int = 3) -> np.ndarray:
+    """The target's pixels in `frame`, grown by `grow_px`: its masks there, dilated."""
+    own = np.zeros(frame.depth.shape, np.uint8)
+    for o in target.object.views:
+        if o.camera == frame.camera and o.mask is not None:
+            own |= o.mask.astype(np.uint8)
+    k = 2 * grow_px + 1
+    return cv2.dilate(own, np.ones((k, k), np.uint8)).astype(bool)
 
 
 def constraints_for(s: Scene, **kw) -> GraspConstraints:
-    """Top-down ± 30° onto the support, keeping clear of every other object seen."""
+    """Top-down ± 30° onto the support, keeping clear of every other object seen and of
+    everything else the cameras see around the target (GPD checks hands against the whole
+    cloud: here that holds the conveyor's guards, which no mask covers)."""
     target = s.target.object.p_W
     others = [
         o.p_W
         for o in s.objects
         if o is not s.target.object and overlap(o.p_W, target, 0.006) < 0.3  # not a split twin
     ]
+    if s.surroundings is not None and len(s.surroundings):
+        others.append(s.surroundings)
     obstacles = np.vstack(others) if others else None
     return GraspConstraints(support=s.support, obstacles_W=obstacles, **kw)
 

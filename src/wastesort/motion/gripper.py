@@ -17,6 +17,11 @@ import numpy as np
 
 from wastesort.world.robots import ArmUnit
 
+# MuJoCo's no-slip pass while the pads hold something: soft contacts let a gripped item creep
+# (a drink can held at 20 N a pad slid 5 mm down the pads in 1.6 s and fell out), which real
+# pads at that force do not. It costs solver time, so it runs only while the pads hold.
+HOLD_NOSLIP_ITERATIONS = 10
+
 # Actuator force per second per newton of pad-force error. The 2F-85 gives 10 N a pad per unit of
 # actuator force near its limit and up to 50 at light grips, so this settles in 10 to 50 ms.
 GRIP_GAIN = 2.0
@@ -58,6 +63,7 @@ class Gripper:
 
     def open(self, data: mujoco.MjData) -> None:
         self.closing = False
+        self.model.opt.noslip_iterations = 0
         data.ctrl[self.act] = self.pads.open_ctrl
 
     def preshape(self, data: mujoco.MjData, fraction: float) -> None:
@@ -101,6 +107,7 @@ class Gripper:
                 data.ctrl[self.act] = np.clip(data.ctrl[self.act] + self.rate * dt, lo, hi)
                 return
             self._grip = self._sign * float(data.actuator_force[self.act])
+            self.model.opt.noslip_iterations = HOLD_NOSLIP_ITERATIONS
         # Both pads on the item: integrate the force error into the actuator force, then command the
         # position that makes the servo (gain·ctrl + b1·length + b2·velocity) push with it.
         err = self.target_force - min(fl, fr)

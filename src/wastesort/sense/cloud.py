@@ -56,6 +56,29 @@ def back_project_grid(depth: np.ndarray, mask: np.ndarray, K: np.ndarray, X_WC: 
     return _world_points(u, v, z, K, X_WC)
 
 
+def scene_points(
+    depth: np.ndarray,
+    K: np.ndarray,
+    X_WC: np.ndarray,
+    support: Plane,
+    p_W_centre: np.ndarray,
+    radius_m: float = 0.2,
+    margin_m: float = 0.004,
+    voxel_m: float = 0.004,
+    leave_out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Everything a depth image shows standing on the support within `radius_m` (across the
+    support) of `p_W_centre`, down-sampled: the cloud a hand must not run into, which holds the
+    station's own parts (a conveyor's guards) as well as the items. `leave_out`: pixels not to
+    count (the target's own, whose outline runs a pixel or two past its cleaned cloud's)."""
+    keep_px = np.ones(depth.shape, bool) if leave_out is None else ~leave_out
+    p = back_project(depth, keep_px, K, X_WC)
+    n = support.n
+    off = (p - p_W_centre) - np.outer((p - p_W_centre) @ n, n)
+    keep = (np.einsum("ij,ij->i", off, off) < radius_m**2) & (support.height(p) > margin_m)
+    return voxel_down(p[keep], voxel_m)
+
+
 def voxel_down(p: np.ndarray, voxel: float) -> np.ndarray:
     """One point per occupied voxel of edge `voxel`: the mean of the points that fall in it, in
     the order of the voxels' (x, y, z) indices."""
