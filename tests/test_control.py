@@ -55,8 +55,8 @@ def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     st.run(1.0)
     fl, fr, _, _ = st.drive.gripper.pad_forces(d)
     # Held at its target: the servo alone would push at its force limit, about 49 N a pad. The
-    # grip holds the lesser pad's force; the no-slip pass that runs while the pads hold leaves
-    # the two up to 2 N apart at 20 N (the can stands on the belt, which takes the difference).
+    # grip holds the lesser pad's force. With the no-slip pass on while the pads hold, the force
+    # hunts about its target: 18.9 to 21.8 N between 2.75 and 4.5 s at 20 N (±0.5 N without it).
     assert abs(min(fl, fr) - force_n) <= max(0.5, 0.05 * force_n)
     assert max(fl, fr) <= force_n * 1.1 + 0.5
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]

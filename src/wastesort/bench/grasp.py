@@ -131,7 +131,8 @@ def scene(
         item = observed_item(target.object.views[0], frames)
         p = target.object.p_W
         c = p.mean(0)
-        # As far as an open hand on the target can reach: its half-width past the far end.
+        # An open hand's half-width past the target's far end. The hand search also slides hands
+        # up to 3 cm across: beyond this, only the other objects' own clouds stand in for them.
         r = float(np.linalg.norm((p - c)[:, :2], axis=1).max()) + HAND_REACH_M
         around = np.vstack(
             [
