@@ -43,6 +43,18 @@ def _grip_scene(kind="drink_can"):
     return st, X_ready, height
 
 
+def _mean_pad_forces(st, seconds):
+    """Each pad's normal force averaged over every step of `seconds`, as a force sensor's
+    filter would read it: while the no-slip pass runs, each step's forces jitter by about ±1 N at
+    20 N (18.6 to 21.1 N on the lesser pad over 0.25 s) while the actuator force stays constant."""
+    d, dt = st.scene.data, st.scene.model.opt.timestep
+    forces = []
+    for _ in range(round(seconds / dt)):
+        st.run(dt)
+        forces.append(st.drive.gripper.pad_forces(d)[:2])
+    return tuple(np.mean(forces, axis=0))
+
+
 @pytest.mark.parametrize("force_n", [3.0, 20.0])
 def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     st, X_ready, height = _grip_scene()
@@ -52,13 +64,12 @@ def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     X_grasp[:3, 3] = p_item + [0, 0, 0.02]
     _move_tcp_to(st, X_grasp)
     st.drive.gripper.close(force_n)
-    st.run(1.0)
-    fl, fr, _, _ = st.drive.gripper.pad_forces(d)
+    st.run(0.9)
+    fl, fr = _mean_pad_forces(st, 0.1)
     # Held at its target: the servo alone would push at its force limit, about 49 N a pad. The
-    # grip holds the lesser pad's force. With the no-slip pass on while the pads hold, the force
-    # hunts about its target: 18.9 to 21.8 N between 2.75 and 4.5 s at 20 N (±0.5 N without it).
-    assert abs(min(fl, fr) - force_n) <= max(0.5, 0.05 * force_n)
-    assert max(fl, fr) <= force_n * 1.1 + 0.5
+    # grip holds the lesser pad's force.
+    assert abs(min(fl, fr) - force_n) <= 0.5
+    assert max(fl, fr) <= force_n + 1.0
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]
     _move_tcp_to(st, X_ready)
     assert st.scene.p_W(0)[2] > p_item[2] + 0.1  # lifted with the gripper
