@@ -68,14 +68,16 @@ class GraspPlan:
 
 
 def grasp_frame(p_W: np.ndarray, approach: np.ndarray, closing: np.ndarray) -> np.ndarray:
-    """X_WG from the TCP position, approach (G's z) and closing direction (G's x, made ⊥ z)."""
+    """X_WG from the TCP position, approach (G's z) and closing direction (G's x, made ⊥ z);
+    stacked (…, 3) inputs give stacked (…, 4, 4) poses."""
     approach, closing = np.asarray(approach, float), np.asarray(closing, float)
-    z = approach / np.linalg.norm(approach)
-    x = closing - (closing @ z) * z
-    x /= np.linalg.norm(x)
-    X = np.eye(4)
-    X[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
-    X[:3, 3] = p_W
+    z = approach / np.linalg.norm(approach, axis=-1, keepdims=True)
+    x = closing - np.sum(closing * z, axis=-1, keepdims=True) * z
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    X = np.zeros(z.shape[:-1] + (4, 4))
+    X[..., :3, :3] = np.stack([x, np.cross(z, x), z], -1)
+    X[..., :3, 3] = p_W
+    X[..., 3, 3] = 1.0
     return X
 
 

@@ -95,62 +95,57 @@ COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these uni
 
 
 def hand_features(
-    X_WG: np.ndarray,
-    p: np.ndarray,
-    n: np.ndarray,
+    p_G: np.ndarray,
+    n_x: np.ndarray,
+    shifts: np.ndarray,
     width: float,
     hand: HandGeometry,
-    c: GraspConstraints,
-    p_WO: np.ndarray,
-) -> np.ndarray | None:
-    """Features of the points in the closing region of an open hand, None if it is empty.
-    `p_WO` is the centroid of the object's points: a hand far from it along the fingers holds
-    the object's weight at a lever arm, and the pads' grip lets it turn out of them."""
-    p_G = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
+    tilt: float,
+    p_GO: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features of the object's points in the closing region of an open hand at each of its
+    placements, and whether that region holds enough points (5) to describe.
+
+    `p_G`: the object's points in the frame of a hand whose placements are it moved by each of
+    `shifts` (m, 3) within its own frame; `n_x`: each point's normal along the closing axis;
+    `tilt`: the approach's deviation over the allowed one; `p_GO`: the object's centroid in that
+    frame. A hand far from the centroid along the fingers holds the object's weight at a lever
+    arm, and the pads' grip lets it turn out of them."""
+    q = p_G[None] - shifts[:, None]  # (placements, points, 3)
     reach = hand.pad_reach(width)
     inside = (
-        (np.abs(p_G[:, 0]) < width / 2)
-        & (np.abs(p_G[:, 1]) < hand.finger_width / 2)
-        & (p_G[:, 2] > reach - hand.finger_depth)
-        & (p_G[:, 2] < reach)
+        (np.abs(q[..., 0]) < width / 2)
+        & (np.abs(q[..., 1]) < hand.finger_width / 2)
+        & (q[..., 2] > reach - hand.finger_depth)
+        & (q[..., 2] < reach)
     )
-    k = int(inside.sum())
-    if k < 5:
-        return None
-    x = p_G[inside, 0]
-    extent = x.max() - x.min()
-    centre = (x.max() + x.min()) / 2
-    depth = (reach - p_G[inside, 2].min()) / hand.finger_depth
-    across = float(np.abs(n[inside] @ X_WG[:3, 0]).mean())
-    tilt = float(deviation_deg(X_WG[:3, 2], c)) / c.max_deviation_deg
-    p_GO = (p_WO - X_WG[:3, 3]) @ X_WG[:3, :3]
-    return np.array(
-        [
-            np.log1p(k) / 5.0,
-            extent / width,
-            1.0 - abs(centre) / (width / 2),
-            min(depth, 1.0),
-            across,
-            tilt,
-            min(abs(p_GO[1]) / COM_SCALE_M, 3.0),
-            min(abs(p_GO[0]) / COM_SCALE_M, 3.0),
-            1.0,
-        ]
-    )
-
-
-def _rotate(v: np.ndarray, axis: np.ndarray, theta: float) -> np.ndarray:
-    """Rodrigues' rotation of v about the unit axis."""
-    return (
-        v * np.cos(theta)
-        + np.cross(axis, v) * np.sin(theta)
-        + axis * (axis @ v) * (1 - np.cos(theta))
-    )
+    k = inside.sum(1)
+    x_max = np.where(inside, q[..., 0], -np.inf).max(1)
+    x_min = np.where(inside, q[..., 0], np.inf).min(1)
+    depth = (reach - np.where(inside, q[..., 2], np.inf).min(1)) / hand.finger_depth
+    across = (inside * np.abs(n_x)).sum(1) / np.maximum(k, 1)
+    p_GO = p_GO - shifts
+    with np.errstate(invalid="ignore"):  # placements with no points are dropped by the caller
+        feats = np.stack(
+            [
+                np.log1p(k) / 5.0,
+                (x_max - x_min) / width,
+                1.0 - np.abs(x_max + x_min) / width,
+                np.minimum(depth, 1.0),
+                across,
+                np.full(len(k), tilt),
+                np.minimum(np.abs(p_GO[:, 1]) / COM_SCALE_M, 3.0),
+                np.minimum(np.abs(p_GO[:, 0]) / COM_SCALE_M, 3.0),
+                np.ones(len(k)),
+            ],
+            1,
+        )
+    return feats, k >= 5
 
 
 def push_depths(
+    p_G: np.ndarray,
     X_start: np.ndarray,
-    p_all: np.ndarray,
     offsets: np.ndarray,
     width: float,
     hand: HandGeometry,
@@ -160,8 +155,7 @@ def push_depths(
     can move along its approach before a pad meets a point, a point meets the hand behind the
     pads, or the pads reach the support; −1 where a pad already overlaps a point (step 4's hand
     search, solved in closed form for all finger placements at once instead of stepping).
-    `p_all` holds the object's points and its neighbours'."""
-    p_G = (p_all - X_start[:3, 3]) @ X_start[:3, :3]
+    `p_G` holds the object's points and its neighbours', in X_start's frame."""
     near = np.abs(p_G[:, 1]) <= hand.finger_width / 2
     x = np.abs(p_G[near, 0][:, None] - offsets[None, :])  # (points, placements)
     z = p_G[near, 2][:, None]
@@ -188,14 +182,24 @@ def push_depths(
     return np.where(overlap, -1.0, out)
 
 
-def hand_orientations(F: np.ndarray, c: GraspConstraints, s: GpdSettings):
-    """(approach, closing) pairs for one sample's frame F = [n, b, a]: −n and b turned by θ
-    about the curvature axis a, those within Θ."""
-    normal, closing0, axis = F[:, 0], F[:, 1], F[:, 2]
-    for theta in np.linspace(-np.pi / 2, np.pi / 2, s.orientations):
-        approach = -_rotate(normal, axis, theta)
-        if deviation_deg(approach, c) <= c.max_deviation_deg:
-            yield approach, _rotate(closing0, axis, theta)
+def hand_orientations(
+    frames: np.ndarray, c: GraspConstraints, s: GpdSettings
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the samples' frames F = [n, b, a] (S, 3, 3): −n and b turned by each θ about the
+    curvature axis a (Rodrigues); those within Θ, as (sample index, approach, closing)."""
+    normal, closing0, axis = frames[:, :, 0], frames[:, :, 1], frames[:, :, 2]
+    theta = np.linspace(-np.pi / 2, np.pi / 2, s.orientations)[None, :, None]
+    cos, sin = np.cos(theta), np.sin(theta)
+
+    def turned(v):
+        along = np.sum(axis * v, axis=1)[:, None, None]
+        return (
+            v[:, None] * cos + np.cross(axis, v)[:, None] * sin + axis[:, None] * along * (1 - cos)
+        )
+
+    approach, closing = -turned(normal), turned(closing0)  # (S, θ, 3)
+    keep = deviation_deg(approach, c) <= c.max_deviation_deg
+    return np.nonzero(keep)[0], approach[keep], closing[keep]
 
 
 def candidate_hands(
@@ -210,21 +214,27 @@ def candidate_hands(
     """Steps 4–5: collision-free hands with points in their closing region, as (X_WG, features)."""
     width = hand.max_stroke - 0.005
     p_WO = p.mean(0)
-    p_all = c.with_obstacles(p)
+    p_all = c.with_obstacles(p)  # the object's points first
     offsets = np.asarray(s.offsets_m, float)
-    for F, p_s in zip(frames, samples):
-        for approach, closing in hand_orientations(F, c, s):
-            # Start with the pads' leading edge just outside the surface, then push in.
-            X0 = grasp_frame(p_s - approach * (hand.pad_reach(width) + 0.01), approach, closing)
-            depths = np.minimum(push_depths(X0, p_all, offsets, width, hand, c), s.max_push_m)
-            for y, d in zip(offsets, depths - s.step_m):
-                if d < 0:
-                    continue
-                X = X0.copy()
-                X[:3, 3] += approach * d + X0[:3, 0] * y
-                f = hand_features(X, p, n, width, hand, c, p_WO)
-                if f is not None:
-                    yield X, f
+    which, approach, closing = hand_orientations(frames, c, s)
+    # Each hand starts with the pads' leading edge just outside the surface, then pushes in.
+    start = samples[which] - approach * (hand.pad_reach(width) + 0.01)
+    X_start = grasp_frame(start, approach, closing)
+    tilts = deviation_deg(X_start[:, :3, 2], c) / c.max_deviation_deg
+    for X0, tilt in zip(X_start, tilts):
+        # Every placement is X0 moved within its own frame: points are put in G once.
+        p_G0 = (p_all - X0[:3, 3]) @ X0[:3, :3]
+        d = np.minimum(push_depths(p_G0, X0, offsets, width, hand, c), s.max_push_m) - s.step_m
+        clear = d >= 0
+        if not clear.any():
+            continue
+        shifts = np.stack([offsets[clear], np.zeros(clear.sum()), d[clear]], 1)
+        n_x, p_GO0 = n @ X0[:3, 0], (p_WO - X0[:3, 3]) @ X0[:3, :3]
+        feats, held = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
+        for (y, _, dz), f in zip(shifts[held], feats[held]):
+            X = X0.copy()
+            X[:3, 3] += X0[:3, 2] * dz + X0[:3, 0] * y
+            yield X, f
 
 
 def plan_gpd(
