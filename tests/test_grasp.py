@@ -288,3 +288,45 @@ def test_center_picks_from_heaps_on_the_stopped_belt():
     result = run(GraspBench("center", "conveyor", trials=2, seed=2000))
     assert result["station"] == "conveyor" and result["trials"] == 2
     assert result["success_rate"] >= 0.5
+
+
+def test_normals_seen_on_a_lid_or_into_a_cup_face_up_and_gpd_grasps_the_lid():
+    from wastesort.grasp.antipodal import outward_normals
+    from wastesort.grasp.gpd import plan_gpd
+
+    rng = np.random.default_rng(2)
+    r, a = 0.033 * np.sqrt(rng.uniform(0, 1, 1500)), rng.uniform(0, 2 * np.pi, 1500)
+    # A standing can seen from above: its lid alone, the centre level with every point.
+    lid = np.c_[r * np.cos(a), r * np.sin(a), 0.08 + rng.normal(0, 0.0005, 1500)]
+    # Into a cup: the inner bottom below the centre of what is seen, and the far inner wall.
+    wall_a, wall_z = rng.uniform(0, np.pi, 1500), rng.uniform(0.01, 0.09, 1500)
+    cup = np.r_[
+        np.c_[r * np.cos(a), r * np.sin(a), np.full(1500, 0.01)],
+        np.c_[0.033 * np.cos(wall_a), 0.033 * np.sin(wall_a), wall_z],
+    ]
+    up = FLOOR.n
+    assert (outward_normals(lid, up) @ up > 0.0).all()
+    bottom = outward_normals(cup, up)[:1500]
+    assert (bottom @ up > 0.9).mean() > 0.95
+    plan = plan_gpd(lid, robotiq_2f85(), GraspConstraints(support=FLOOR))
+    assert plan.best is not None, plan.reason  # the lid faced down before: no hand met Θ
+    assert np.degrees(np.arccos(-plan.best.approach[2])) <= 30.0
+
+
+def test_hand_features_measure_how_much_pad_the_contacts_get():
+    from wastesort.grasp.gpd import hand_features
+
+    hand = robotiq_2f85()
+    width = hand.max_stroke - 0.005
+    reach = hand.pad_reach(width)
+    z = np.linspace(reach - 0.03, reach - 0.001, 30)
+    # The hand's frame is the points' frame: one side's contact runs 1 mm short of the pad's
+    # leading edge (a pinch at the tip), the other 11 mm.
+    p_G = np.r_[
+        np.c_[np.full(30, 0.03), np.zeros(30), z], np.c_[np.full(20, -0.03), np.zeros(20), z[:20]]
+    ]
+    n_x = np.r_[np.ones(30), -np.ones(20)]
+    shifts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.005]])  # the second 5 mm further in
+    feats, held, tip_gap = hand_features(p_G, n_x, shifts, width, hand, 0.1, np.zeros(3))
+    assert held.all() and feats.shape == (2, len(FEATURES))
+    assert np.allclose(tip_gap, [0.001, 0.006])  # the lesser side's, not the other's 11 mm

@@ -28,11 +28,17 @@ from .candidate import (
 from .hand import HandGeometry
 
 
-def outward_normals(p_W: np.ndarray) -> np.ndarray:
-    """Normals turned away from the cloud's centre: a fused cloud has no single eye to face."""
+def outward_normals(p_W: np.ndarray, up_W: np.ndarray | None = None) -> np.ndarray:
+    """Normals turned away from the cloud's centre: a fused cloud has no single eye to face.
+    With `up_W` (the support's normal), those that then face more than 60° down are turned up:
+    the cameras all look down on the support, so no face they see faces it. Seen into a cup or
+    onto a can's lid, the centre lies above or level with the surface, and away from it is
+    down."""
     c = p_W.mean(0)
-    n = normals(p_W, c)  # faces the centre ...
-    return -n  # ... so the opposite faces out
+    n = -normals(p_W, c)  # faces the centre, so the opposite faces out
+    if up_W is not None:
+        n[n @ np.asarray(up_W, float) < -0.5] *= -1
+    return n
 
 
 def plan_antipodal(

@@ -92,6 +92,8 @@ def across_object_frames(frames: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these units
+CONTACT_BAND_M = 0.004
+PAD_TIP_MARGIN_M = 0.003
 
 
 def hand_features(
@@ -140,7 +142,13 @@ def hand_features(
             ],
             1,
         )
-    return feats, k >= 5
+    # Where each pad will first touch: the points within CONTACT_BAND_M of that side's extreme.
+    # The deepest of them, against the pads' leading edge, says how much pad grips there.
+    tip_gap = np.full(len(k), np.inf)
+    for side in (x_max, x_min):
+        at_side = inside & (np.abs(q[..., 0] - side[:, None]) <= CONTACT_BAND_M)
+        tip_gap = np.minimum(tip_gap, reach - np.where(at_side, q[..., 2], -np.inf).max(1))
+    return feats, k >= 5, tip_gap
 
 
 def push_depths(
@@ -230,11 +238,11 @@ def candidate_hands(
             continue
         shifts = np.stack([offsets[clear], np.zeros(clear.sum()), d[clear]], 1)
         n_x, p_GO0 = n @ X0[:3, 0], (p_WO - X0[:3, 3]) @ X0[:3, :3]
-        feats, held = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
-        for (y, _, dz), f in zip(shifts[held], feats[held]):
+        feats, held, tip_gap = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
+        for (y, _, dz), f, gap in zip(shifts[held], feats[held], tip_gap[held]):
             X = X0.copy()
             X[:3, 3] += X0[:3, 2] * dz + X0[:3, 0] * y
-            yield X, f
+            yield X, f, gap
 
 
 def plan_gpd(
@@ -256,7 +264,7 @@ def plan_gpd(
     p = voxel_down(p_W, 0.004)  # step 1
     if len(p) < 10:
         return no_grasp(f"too few points after down-sampling ({len(p)})")
-    n = outward_normals(p)
+    n = outward_normals(p, None if constraints.support is None else constraints.support.n)
     pool = voxel_down(np.asarray(sample_points, float), 0.004) if sample_points is not None else p
     pool = pool[np.isfinite(pool).all(1)] if len(pool) else p
     samples = pool[rng.choice(len(pool), min(settings.samples, len(pool)), replace=False)]
@@ -267,9 +275,10 @@ def plan_gpd(
     hands = list(candidate_hands(p, n, frames, samples, hand, constraints, settings))
     if not hands:
         return no_grasp("no collision-free hand holds points in its closing region")
-    X, feats = zip(*hands)
+    X, feats, tip_gap = zip(*hands)
     probs = score(np.array(feats), weights)
-    order = np.argsort(-probs)[: constraints.max_grasps]
+    pinched = np.array(tip_gap) < PAD_TIP_MARGIN_M
+    order = np.lexsort((-probs, pinched))[: constraints.max_grasps]
     grasps = [
         Grasp(X[i], _closing_width(X[i], p, hand), float(probs[i]), "gpd", feats[i]) for i in order
     ]
