@@ -330,3 +330,23 @@ def test_hand_features_measure_how_much_pad_the_contacts_get():
     feats, held, tip_gap = hand_features(p_G, n_x, shifts, width, hand, 0.1, np.zeros(3))
     assert held.all() and feats.shape == (2, len(FEATURES))
     assert np.allclose(tip_gap, [0.001, 0.006])  # the lesser side's, not the other's 11 mm
+
+
+def test_gpd_straddles_a_standing_cup_from_above():
+    from wastesort.grasp.gpd import plan_gpd
+
+    rng = np.random.default_rng(4)
+    r, h, k = 0.033, 0.09, 1500
+    a, z = rng.uniform(0, 2 * np.pi, k), rng.uniform(0.002, h, k)
+    near, far = a < np.pi, a >= np.pi  # seen from above at an angle: the near side's outside
+    ring = np.c_[r * np.cos(a), r * np.sin(a), z]
+    inner = 0.97 * ring[far]  # the far side's inner wall
+    rb, ab = 0.03 * np.sqrt(rng.uniform(0, 1, 500)), rng.uniform(0, 2 * np.pi, 500)
+    bottom = np.c_[rb * np.cos(ab), rb * np.sin(ab), np.full(500, 0.004)]
+    cup = np.r_[ring[near], inner, bottom] + rng.normal(0, 0.0005, (k + 500, 3))
+    plan = plan_gpd(cup, robotiq_2f85(), GraspConstraints(support=FLOOR))
+    # Every wall frame's hands are level; the top above the centroid gives hands within Θ, one
+    # of them across the whole cup.
+    assert plan.best is not None, plan.reason
+    assert all(np.degrees(np.arccos(-g.approach[2])) <= 30.0 for g in plan.grasps)
+    assert any(np.linalg.norm(g.position[:2]) < 0.015 and g.width > 0.06 for g in plan.grasps)
