@@ -313,25 +313,6 @@ def test_normals_seen_on_a_lid_or_into_a_cup_face_up_and_gpd_grasps_the_lid():
     assert np.degrees(np.arccos(-plan.best.approach[2])) <= 30.0
 
 
-def test_hand_features_measure_how_much_pad_the_contacts_get():
-    from wastesort.grasp.gpd import hand_features
-
-    hand = robotiq_2f85()
-    width = hand.max_stroke - 0.005
-    reach = hand.pad_reach(width)
-    z = np.linspace(reach - 0.03, reach - 0.001, 30)
-    # The hand's frame is the points' frame: one side's contact runs 1 mm short of the pad's
-    # leading edge (a pinch at the tip), the other 11 mm.
-    p_G = np.r_[
-        np.c_[np.full(30, 0.03), np.zeros(30), z], np.c_[np.full(20, -0.03), np.zeros(20), z[:20]]
-    ]
-    n_x = np.r_[np.ones(30), -np.ones(20)]
-    shifts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.005]])  # the second 5 mm further in
-    feats, held, tip_gap = hand_features(p_G, n_x, shifts, width, hand, 0.1, np.zeros(3))
-    assert held.all() and feats.shape == (2, len(FEATURES))
-    assert np.allclose(tip_gap, [0.001, 0.006])  # the lesser side's, not the other's 11 mm
-
-
 def test_gpd_straddles_a_standing_cup_from_above():
     from wastesort.grasp.gpd import plan_gpd
 

@@ -103,8 +103,6 @@ def top_centre_frame(p: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these units
-CONTACT_BAND_M = 0.004
-PAD_TIP_MARGIN_M = 0.003
 
 
 def hand_features(
@@ -153,13 +151,7 @@ def hand_features(
             ],
             1,
         )
-    # Where each pad will first touch: the points within CONTACT_BAND_M of that side's extreme.
-    # The deepest of them, against the pads' leading edge, says how much pad grips there.
-    tip_gap = np.full(len(k), np.inf)
-    for side in (x_max, x_min):
-        at_side = inside & (np.abs(q[..., 0] - side[:, None]) <= CONTACT_BAND_M)
-        tip_gap = np.minimum(tip_gap, reach - np.where(at_side, q[..., 2], -np.inf).max(1))
-    return feats, k >= 5, tip_gap
+    return feats, k >= 5
 
 
 def push_depths(
@@ -249,11 +241,11 @@ def candidate_hands(
             continue
         shifts = np.stack([offsets[clear], np.zeros(clear.sum()), d[clear]], 1)
         n_x, p_GO0 = n @ X0[:3, 0], (p_WO - X0[:3, 3]) @ X0[:3, :3]
-        feats, held, tip_gap = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
-        for (y, _, dz), f, gap in zip(shifts[held], feats[held], tip_gap[held]):
+        feats, held = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
+        for (y, _, dz), f in zip(shifts[held], feats[held]):
             X = X0.copy()
             X[:3, 3] += X0[:3, 2] * dz + X0[:3, 0] * y
-            yield X, f, gap
+            yield X, f
 
 
 def plan_gpd(
@@ -290,10 +282,9 @@ def plan_gpd(
     hands = list(candidate_hands(p, n, frames, samples, hand, constraints, settings))
     if not hands:
         return no_grasp("no collision-free hand holds points in its closing region")
-    X, feats, tip_gap = zip(*hands)
+    X, feats = zip(*hands)
     probs = score(np.array(feats), weights)
-    pinched = np.array(tip_gap) < PAD_TIP_MARGIN_M
-    order = np.lexsort((-probs, pinched))[: constraints.max_grasps]
+    order = np.argsort(-probs)[: constraints.max_grasps]
     grasps = [
         Grasp(X[i], _closing_width(X[i], p, hand), float(probs[i]), "gpd", feats[i]) for i in order
     ]
