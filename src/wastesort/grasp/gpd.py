@@ -1,7 +1,8 @@
 """GPD-style grasp detection (ten Pas et al., 2017; seed 000's grasp planner), Algorithm 1:
 
     1. voxelise and filter the cloud C
-    2. draw samples from S (the object's mask points)
+    2. draw samples from S (the object's mask points), and one more at the object's top above
+       its centroid, facing up off the support (`top_centre_frame`)
     3. for each sample p: the local reference frame F(p) = [n, b, a] from the normals within
        radius r: n the mean surface normal (the largest eigenvector of Σ nᵢnᵢᵀ), a the axis of
        minor principal curvature (the smallest one), b = a × n; on a flat patch, where a is
