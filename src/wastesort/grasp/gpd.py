@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from wastesort.sense.cloud import voxel_down
+from wastesort.sense.cloud import Plane, voxel_down
 
 from .antipodal import outward_normals
 from .candidate import (
@@ -92,15 +92,13 @@ def across_object_frames(frames: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
-def top_centre_frame(p: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A sample at the object's top above its centroid, its frame's normal `up` (the support's):
-    the 2D picker's grasp point. On a standing cup every surface frame is on a wall, its normal
+def top_centre_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndarray]:
+    """A sample at the object's top above its centroid, its frame's normal the support's: the
+    2D picker's grasp point. On a standing cup every surface frame is on a wall, its normal
     level, so every hand turned from it is level and outside Θ; this one straddles the cup."""
     c = p.mean(0)
-    top = c + up * float(((p - c) @ up).max())
-    side = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    return top, np.stack([up, side, np.cross(up, side)], 1)
+    e1, e2, up = support.basis().T
+    return c + up * float(((p - c) @ up).max()), np.stack([up, e1, e2], 1)  # b = a × n
 
 
 COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these units
@@ -277,7 +275,7 @@ def plan_gpd(
         frames = np.concatenate([frames, across_object_frames(frames[flat], p)])
         samples = np.concatenate([samples, samples[flat]])
     if constraints.support is not None:
-        top, F_top = top_centre_frame(p, constraints.support.n)
+        top, F_top = top_centre_frame(p, constraints.support)
         frames = np.concatenate([frames, across_object_frames(F_top[None], p)])
         samples = np.concatenate([samples, top[None]])
     hands = list(candidate_hands(p, n, frames, samples, hand, constraints, settings))
