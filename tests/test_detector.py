@@ -159,3 +159,8 @@ def test_refinement_moves_a_coarse_mask_onto_the_items_edges():
     tiny = np.zeros_like(truth)
     tiny[0, 0] = True
     assert refine_mask(rgb, tiny, (0.0, 0.0, 1.0, 1.0))[0] is tiny  # too small to model: as it was
+    # An item's outline does not depend on what was refined before it (GrabCut's k-means).
+    noisy = np.random.default_rng(0).integers(0, 255, rgb.shape).astype(np.uint8)
+    noisy[truth] = np.random.default_rng(1).integers(100, 255, (truth.sum(), 3))
+    again = [refine_mask(noisy, coarse, (47.0, 38.0, 99.0, 74.0))[0] for _ in range(4)]
+    assert all((a == again[0]).all() for a in again)

@@ -49,6 +49,9 @@ def refine_mask(
     labels[seed > 0] = cv2.GC_PR_FGD
     labels[cv2.erode(seed, _KERNEL, iterations=CORE_ERODE_PX) > 0] = cv2.GC_FGD
     bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
+    # GrabCut's colour models start from k-means on OpenCV's global RNG: without a fixed seed an
+    # item's outline would depend on which items were refined before it.
+    cv2.setRNGSeed(0)
     try:
         cv2.grabCut(np.ascontiguousarray(patch), labels, None, bgd, fgd, ITERATIONS,
                     cv2.GC_INIT_WITH_MASK)  # fmt: skip
