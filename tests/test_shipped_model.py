@@ -86,6 +86,20 @@ def test_detect_keeps_only_items_whose_reported_score_passes_conf(tmp_path):
     assert scores(cut) == low[1:]
 
 
+def test_multi_label_lists_each_item_under_its_kind_first_then_other_kinds_that_pass(detector):
+    frame, _ = next(_frames("pedestals", 7001))
+    many = Detector(MODEL, conf=1e-6, multi_label=True)  # so low that unlikely kinds pass
+    (one,) = Detector(MODEL, conf=1e-6).detect([frame.rgb])
+    (listed,) = many.detect([frame.rgb])
+    first = [d for d in listed if not d.alternative]
+    assert [(d.kind, d.score, d.box) for d in first] == [(d.kind, d.score, d.box) for d in one]
+    others = [d for d in listed if d.alternative]
+    assert others and min(d.score for d in others) >= 1e-6
+    for d in others:  # an item's other kinds score below its own, on the same box
+        best = next(f for f in first if f.box == d.box)
+        assert d.kind != best.kind and d.score <= best.score
+
+
 def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
     data = tmp_path / "set"
     r = wastesort("dataset", "--out", str(data), "--images", "4", "--station", "pedestals",
@@ -97,6 +111,8 @@ def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
     assert got["images"] == 4 and got["latency_ms_median"] > 0
     for key in ("box_map50", "box_map75", "mask_map50", "mask_map75", "mask_map50_95"):
         assert 0.0 <= got[key] <= 1.0, key
+    # Other kinds only add chances to match an item; they take none away on so few items.
+    assert got["box_map50"] >= got["box_map50_one_kind"] - 0.02
     # Found and outlined, whatever the kind: what the recall test asks, as an average precision.
     assert got["box_map50_any_kind"] >= 0.6 and got["mask_map75_any_kind"] > 0.2
     missing = wastesort("eval-detector", "--data", str(tmp_path / "none"), "--json")

@@ -229,7 +229,9 @@ def eval_detector(
     imgsz: int = typer.Option(320),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """Box and mask mAP (pycocotools), per-class AP and latency per frame."""
+    """Box and mask mAP (pycocotools), per-class AP and latency per frame. An item counts under
+    every kind whose score passes, as in Ultralytics' validator; `*_one_kind` under its
+    likeliest kind only."""
     from wastesort.bench.detector import evaluate
 
     result = evaluate(data, model, split, imgsz, kinds_model(kinds), refine)

@@ -52,7 +52,11 @@ def evaluate(
     refine: bool = True,
 ) -> dict:
     """`kinds`: the kind classifier that names each item, or None for the detector's classes;
-    `refine`: the masks' outlines moved onto the image's edges."""
+    `refine`: the masks' outlines moved onto the image's edges.
+
+    The metrics follow Ultralytics' validator: an item counts under every kind whose score
+    passes (its `multi_label`). The `_one_kind` figures count each item under its likeliest
+    kind only, as a station reads it."""
     ann = data / f"coco_{split}.json"
     if not ann.is_file():
         raise WastesortError(f"{ann}: no COCO file; make the set with `wastesort dataset`")
@@ -69,8 +73,10 @@ def evaluate(
         latency.append(1e3 * (time.perf_counter() - t0))
     del runtime
     # Low conf: a full PR curve.
-    detector = Detector(model, imgsz=imgsz, conf=0.001, iou=0.6, kinds=kinds, refine_masks=refine)
-    dets = []
+    detector = Detector(
+        model, imgsz=imgsz, conf=0.001, iou=0.6, kinds=kinds, refine_masks=refine, multi_label=True
+    )
+    dets, alternative = [], []
     for img in images:
         rgb = iio.imread(data / img["file_name"])[..., :3]
         (found,) = detector.detect([rgb])
@@ -87,8 +93,15 @@ def evaluate(
                     "segmentation": rle,
                 }
             )
+            alternative.append(d.alternative)
     box, seg = _coco_eval(gt, dets, "bbox"), _coco_eval(gt, dets, "segm")
-    box_any, seg_any = _coco_eval(gt, dets, "bbox", True), _coco_eval(gt, dets, "segm", True)
+    one_kind = [d for d, alt in zip(dets, alternative) if not alt]
+    box_one, seg_one = _coco_eval(gt, one_kind, "bbox"), _coco_eval(gt, one_kind, "segm")
+    # Where the kind does not matter, an item's other kinds would only count it twice.
+    box_any, seg_any = (
+        _coco_eval(gt, one_kind, "bbox", True),
+        _coco_eval(gt, one_kind, "segm", True),
+    )
     return {
         "box_map50": round(float(box.stats[1]), 4),
         "box_map75": round(float(box.stats[2]), 4),
@@ -96,6 +109,8 @@ def evaluate(
         "mask_map50": round(float(seg.stats[1]), 4),
         "mask_map75": round(float(seg.stats[2]), 4),
         "mask_map50_95": round(float(seg.stats[0]), 4),
+        "box_map50_one_kind": round(float(box_one.stats[1]), 4),
+        "mask_map75_one_kind": round(float(seg_one.stats[2]), 4),
         "box_map50_any_kind": round(float(box_any.stats[1]), 4),
         "mask_map75_any_kind": round(float(seg_any.stats[2]), 4),
         "per_class_ap": _per_class_ap(seg),

@@ -12,7 +12,8 @@ With a kind classifier (`kind_classifier.KindClassifier`), the detector only say
 a candidate passes `conf` on its chance of being some item (`decode`, `agnostic`), suppression
 runs across classes, and each kept item's kind is the classifier's reading of its full-resolution
 patch, its score that chance times the classifier's probability of the kind to the power
-KIND_CONFIDENCE_POWER.
+KIND_CONFIDENCE_POWER. For the metrics (`multi_label`) an item is listed under each kind whose
+score passes `conf`.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ class Detection:
     score: float
     box: tuple[float, float, float, float]  # x0, y0, x1, y1 in the original image's pixels
     mask: np.ndarray  # (H, W) bool, the original image's size
+    # An item listed already under a likelier kind (`Detector(multi_label=True)`).
+    alternative: bool = False
 
 
 @dataclass(frozen=True)
@@ -164,16 +167,21 @@ class Detector:
         threads: int = 2,
         kinds: Path | None = SHIPPED_KINDS_MODEL,
         refine_masks: bool = True,
+        multi_label: bool = False,
     ):
         """`kinds`: a kind classifier's ONNX file to name the items, or None for the detector's
         own classes. `refine_masks`: move each mask's outline onto the image's edges
-        (`mask_refine`)."""
+        (`mask_refine`). `multi_label`: with a classifier, each item is also reported under
+        every other kind whose score passes `conf`, as Ultralytics' validator scores a box
+        under every class that passes (its `multi_label`): the metrics' protocol, where a
+        station takes one kind an item."""
         self.session, meta = open_session(model, threads)
         self.names = class_names(model, meta)
         self.imgsz, self.conf, self.iou = imgsz, conf, iou
         self.input = self.session.get_inputs()[0].name
         self.kinds = KindClassifier(kinds, threads) if kinds is not None else None
         self.refine_masks = refine_masks
+        self.multi_label = multi_label
 
     def detect_frames(self, frames) -> list[list[Detection]]:
         """Detections in each RGB-D frame's colour image, all views in one batch."""
@@ -197,7 +205,7 @@ class Detector:
         for i, b in enumerate(boxes_in):
             batch[i, :, : b.shape[0], : b.shape[1]] = b.transpose(2, 0, 1) / 255.0
         out0, protos = self.session.run(None, {self.input: batch})
-        found = []  # per image: boxes (original pixels), scores, classes, masks
+        found = []  # per image: boxes (original pixels), scores, classes, masks, alternatives
         for i, lb in enumerate(lbs):
             lb = Letterbox(lb.scale, (ph, pw), lb.shape_orig)
             boxes, scores, cls, coeffs = decode(
@@ -208,12 +216,12 @@ class Detector:
             boxes = np.clip(boxes / lb.scale, 0, [W, H, W, H])
             if self.refine_masks:
                 masks, boxes = self._refined(images[i], masks, boxes)
-            found.append((boxes, scores, cls, masks))
+            found.append((boxes, scores, cls, masks, np.zeros(len(boxes), bool)))
         names = self.names
         if self.kinds is not None:
             found, names = self._named_by_classifier(images, found), list(KINDS)
         results = []
-        for boxes, scores, cls, masks in found:
+        for boxes, scores, cls, masks, alternative in found:
             results.append(
                 [
                     Detection(
@@ -223,8 +231,9 @@ class Detector:
                         float(s),
                         tuple(float(v) for v in b),
                         m,
+                        bool(a),
                     )
-                    for b, s, c, m in zip(boxes, scores, cls, masks)
+                    for b, s, c, m, a in zip(boxes, scores, cls, masks, alternative)
                 ]
             )
         return results
@@ -238,14 +247,21 @@ class Detector:
 
     def _named_by_classifier(self, images, found):
         """Each item's kind from the classifier, all views' patches in one batch; its score the
-        detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER."""
+        detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER.
+        An item reported under several kinds is listed once per kind, best first."""
         patches = [self.kinds.patches(im, f[0], f[3]) for im, f in zip(images, found)]
         p_all = self.kinds.probabilities(np.concatenate(patches))
         out, start = [], 0
-        for boxes, scores, _, masks in found:
+        for boxes, scores, _, masks, _ in found:
             p = p_all[start : start + len(boxes)]
             start += len(boxes)
-            cls = p.argmax(1)
-            p_kind = p[np.arange(len(p)), cls]
-            out.append((boxes, scores * p_kind**KIND_CONFIDENCE_POWER, cls, masks))
+            ranked = np.argsort(-p, axis=1, kind="stable")[
+                :, : len(KINDS) if self.multi_label else 1
+            ]
+            item, rank = np.nonzero(np.ones_like(ranked, bool))
+            cls = ranked[item, rank]
+            s = scores[item] * p[item, cls] ** KIND_CONFIDENCE_POWER
+            keep = (rank == 0) | (s >= self.conf)
+            item, rank, cls, s = item[keep], rank[keep], cls[keep], s[keep]
+            out.append((boxes[item], s, cls, masks[item], rank > 0))
         return out
