@@ -9,7 +9,6 @@ hold that item. Rates carry a 95 % Wilson interval, so a few trials are not over
 from __future__ import annotations
 
 import json
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
@@ -30,6 +29,7 @@ from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, nearest_object, perceive
+from wastesort.sense.camera import one_render_thread
 from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
 from wastesort.stations.calibration import support_plane
@@ -232,16 +232,9 @@ def in_pool(fn, jobs: list[tuple], workers: int):
         for job in jobs:
             yield fn(*job)
         return
-    with ProcessPoolExecutor(workers, initializer=_one_render_thread) as pool:
+    with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
         for f in as_completed([pool.submit(fn, *job) for job in jobs]):
             yield f.result()
-
-
-def _one_render_thread() -> None:
-    # Mesa's CPU rasteriser starts a thread per core in each worker; the pool already fills the
-    # cores, so a worker rendering slows the other's timed plan (GPD's median over 60 heaps
-    # with two workers: 114 ms with Mesa's default, 98 ms with one thread each).
-    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def _explore_one(cfg: GraspBench, i: int, explore: int) -> dict:

@@ -19,7 +19,7 @@ import numpy as np
 
 from wastesort import stations
 from wastesort.errors import ConfigError
-from wastesort.sense.camera import RGBDCamera
+from wastesort.sense.camera import RGBDCamera, one_render_thread
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -201,7 +201,7 @@ def generate(spec: DatasetSpec, workers: int = 1, progress=None) -> int:
             if progress:
                 progress(job.n_images)
     else:
-        with ProcessPoolExecutor(workers) as pool:
+        with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
             for f in as_completed([pool.submit(render_job, spec, j) for j in todo]):
                 n = f.result()
                 made += n

@@ -7,6 +7,7 @@ MuJoCo's own camera looks along −z with y up; `X_WC` converts.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +25,15 @@ class RGBDFrame:
     seg: np.ndarray  # (H, W) int32 item id, −1 for anything that is not an item
     K: np.ndarray  # (3, 3) intrinsics
     X_WC: np.ndarray  # (4, 4) pose of the camera frame C in W
+
+
+def one_render_thread() -> None:
+    """For a pool's worker processes, before they render: Mesa's CPU rasteriser starts a thread
+    per core in each process, and with the pool already filling the cores they only contend.
+    Measured: GPD's plan median over 60 heaps in `bench grasp` with two workers 114 → 98 ms;
+    `wastesort dataset --images 30 --workers 2`, 4 runs paired with the default: 0.97× the wall
+    time (0.95–0.99), 0.93× the CPU time, the same labels."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def intrinsics(fovy_deg: float, width: int, height: int) -> np.ndarray:
