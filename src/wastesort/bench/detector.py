@@ -82,8 +82,9 @@ def evaluate(
         (found,) = detector.detect([rgb])
         for d in found:
             x0, y0, x1, y1 = d.box
-            rle = mask_utils.encode(np.asfortranarray(d.mask.astype(np.uint8)))
-            rle["counts"] = rle["counts"].decode()
+            if not d.alternative:  # an item's other kinds follow it, on the same mask
+                rle = mask_utils.encode(np.asfortranarray(d.mask.astype(np.uint8)))
+                rle["counts"] = rle["counts"].decode()
             dets.append(
                 {
                     "image_id": img["id"],

@@ -205,7 +205,10 @@ class Detector:
         for i, b in enumerate(boxes_in):
             batch[i, :, : b.shape[0], : b.shape[1]] = b.transpose(2, 0, 1) / 255.0
         out0, protos = self.session.run(None, {self.input: batch})
-        found = []  # per image: boxes (original pixels), scores, classes, masks, alternatives
+        # Per image: boxes (original pixels) and masks of the items found, then what is listed:
+        # each entry's item (its row in boxes and masks), score, class and whether it is an
+        # alternative. Entries index the items rather than copy their masks.
+        found = []
         for i, lb in enumerate(lbs):
             lb = Letterbox(lb.scale, (ph, pw), lb.shape_orig)
             boxes, scores, cls, coeffs = decode(
@@ -216,12 +219,14 @@ class Detector:
             boxes = np.clip(boxes / lb.scale, 0, [W, H, W, H])
             if self.refine_masks:
                 masks, boxes = self._refined(images[i], masks, boxes)
-            found.append((boxes, scores, cls, masks, np.zeros(len(boxes), bool)))
+            found.append(
+                (boxes, masks, np.arange(len(boxes)), scores, cls, np.zeros(len(boxes), bool))
+            )
         names = self.names
         if self.kinds is not None:
             found, names = self._named_by_classifier(images, found), list(KINDS)
         results = []
-        for boxes, scores, cls, masks, alternative in found:
+        for boxes, masks, item, scores, cls, alternative in found:
             results.append(
                 [
                     Detection(
@@ -229,11 +234,11 @@ class Detector:
                         material_of(names[int(c)]),
                         bin_of(names[int(c)]),
                         float(s),
-                        tuple(float(v) for v in b),
-                        m,
+                        tuple(float(v) for v in boxes[j]),
+                        masks[j],
                         bool(a),
                     )
-                    for b, s, c, m, a in zip(boxes, scores, cls, masks, alternative)
+                    for j, s, c, a in zip(item, scores, cls, alternative)
                 ]
             )
         return results
@@ -249,19 +254,18 @@ class Detector:
         """Each item's kind from the classifier, all views' patches in one batch; its score the
         detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER.
         An item reported under several kinds is listed once per kind, best first."""
-        patches = [self.kinds.patches(im, f[0], f[3]) for im, f in zip(images, found)]
+        patches = [self.kinds.patches(im, f[0], f[1]) for im, f in zip(images, found)]
         p_all = self.kinds.probabilities(np.concatenate(patches))
         out, start = [], 0
-        for boxes, scores, _, masks, _ in found:
+        for boxes, masks, _, scores, _, _ in found:
             p = p_all[start : start + len(boxes)]
             start += len(boxes)
             ranked = np.argsort(-p, axis=1, kind="stable")[
                 :, : len(KINDS) if self.multi_label else 1
             ]
-            item, rank = np.nonzero(np.ones_like(ranked, bool))
+            item, rank = np.indices(ranked.shape).reshape(2, -1)
             cls = ranked[item, rank]
             s = scores[item] * p[item, cls] ** KIND_CONFIDENCE_POWER
             keep = (rank == 0) | (s >= self.conf)
-            item, rank, cls, s = item[keep], rank[keep], cls[keep], s[keep]
-            out.append((boxes[item], s, cls, masks[item], rank > 0))
+            out.append((boxes, masks, item[keep], s[keep], cls[keep], rank[keep] > 0))
         return out
