@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wastesort.errors import ConfigError
-from wastesort.world.items import KIND_SPECS, add_item_body, generate_item
+from wastesort.world.items import CUP_WALL_SECTORS, KIND_SPECS, add_item_body, generate_item
+from wastesort.world.parts import add_belt, add_floor
 from wastesort.world.taxonomy import KINDS
 
 MM = 0.003  # compiled geometry may differ from the trimesh one by float rounding, never by more
@@ -52,7 +53,8 @@ def test_generated_item_keeps_its_declared_ranges(kind, seed):
     assert spec.mass_kg[0] <= item.mass <= spec.mass_kg[1], item.mass
     assert spec.friction[0] <= item.friction <= spec.friction[1]
     np.testing.assert_allclose(item.visual.bounds.sum(axis=0), 0, atol=1e-9)  # bbox-centred
-    assert 1 <= len(item.hulls) <= 3 and all(h.is_convex for h in item.hulls)
+    most = 1 + CUP_WALL_SECTORS if kind in ("paper_cup", "plastic_cup") else 2
+    assert 1 <= len(item.hulls) <= most and all(h.is_convex for h in item.hulls)
     hull_bounds = np.array([h.bounds for h in item.hulls])
     np.testing.assert_allclose(hull_bounds[:, 0].min(0), item.visual.bounds[0], atol=1e-9)
     np.testing.assert_allclose(hull_bounds[:, 1].max(0), item.visual.bounds[1], atol=1e-9)
@@ -103,6 +105,52 @@ def test_body_is_named_and_wired_as_documented():
         hull = model.geom(f"item0/hull{k}")
         assert hull.group[0] == 3 and hull.condim[0] == 4
         np.testing.assert_allclose(hull.friction, [item.friction, 0.005, 0.0001])
+
+
+@pytest.mark.parametrize("kind", ["paper_cup", "plastic_cup"])
+def test_a_cup_is_open_at_the_top(kind):
+    """A marble dropped into an upright cup comes to rest on its inner bottom, as the depth
+    camera, which sees into the cup, says it would; one hull would hold it on a lid."""
+    item = generate_item(kind, np.random.default_rng(4))
+    model_spec = mujoco.MjSpec()
+    model_spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    add_item_body(model_spec, item, "cup", pos=(0, 0, item.extents[2] / 2))
+    marble = model_spec.worldbody.add_body(name="marble", pos=[0, 0, item.extents[2] + 0.03])
+    marble.add_freejoint()
+    marble.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.006, 0, 0], mass=0.002)
+    model = model_spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, nstep=round(1.5 / model.opt.timestep))
+    top = data.xpos[model.body("cup").id][2] + item.extents[2] / 2
+    assert data.xpos[model.body("marble").id][2] < top - 0.5 * item.extents[2]
+
+
+@pytest.mark.parametrize("surface", ["belt", "floor"])
+def test_a_can_rolled_on_a_support_comes_to_rest(surface):
+    """The belt's rubber and the floor resist rolling. Without it (MuJoCo's contacts have no
+    rolling friction below condim 6) a can rolled at 0.3 m/s took 3.8 s and 0.39 m to stop on
+    its facets alone, and in the grasp bench's heaps half the scenes still had an item rolling
+    after 4 s of settling."""
+    spec = mujoco.MjSpec()
+    spec.option.cone, spec.option.impratio = mujoco.mjtCone.mjCONE_ELLIPTIC, 10.0
+    top = 0.0
+    if surface == "floor":
+        add_floor(spec, 20.0)
+    else:
+        spec.add_material(name="belt")
+        top = 0.5
+        add_belt(spec, 4.0, 0.5, top, 0.0, "belt")
+    item = generate_item("drink_can", np.random.default_rng(0))
+    r = item.extents[0] / 2
+    # Lying, its axis along y, rolling along x at 0.3 m/s.
+    add_item_body(spec, item, "can", pos=(0, 0, top + r + 0.001), quat=(0.7071068, 0.7071068, 0, 0))
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    can = model.joint("can/free")
+    data.qvel[can.dofadr[0] : can.dofadr[0] + 6] = [0.3, 0, 0, 0, 0, -0.3 / r]  # spin: body frame
+    mujoco.mj_step(model, data, nstep=round(2.5 / model.opt.timestep))
+    assert np.linalg.norm(data.qvel[can.dofadr[0] : can.dofadr[0] + 3]) < 0.005
+    assert 0.1 < data.qpos[can.qposadr[0]] < 0.3  # it rolled, and then it stopped
 
 
 def test_thirty_items_compile_together():

@@ -1,8 +1,9 @@
 """Procedural garbage: one random, real-sized item per taxonomy kind, added to an MjSpec.
 
 Items are thin shells, so mass is material density x nominal shell area x wall thickness and the
-inertia is a shell's; collision uses 1-3 convex hulls of the dented visual mesh, because MuJoCo
-collides meshes by their convex hulls anyway and a bottle needs its neck separate from its body.
+inertia is a shell's; collision uses convex hulls of the dented visual mesh, because MuJoCo
+collides meshes by their convex hulls anyway: one for most items, two for a bottle (its neck
+apart from its body), and a cup's base and wall in sectors, so that its open top is open.
 """
 
 from __future__ import annotations
@@ -347,10 +348,26 @@ def _frustum(kind: str, rng: Rng) -> _Shape:
         rim = [(rt + 0.0015, h - 0.001), (rt + 0.0005, h), (rt - 0.0008, h - 0.001)]
         inner = [(rb - 0.0008, 0.0015), (0, 0.0015)]
     mesh = _lathe(outer + rim + inner, h / 8)
+    pieces = _open_top_pieces(mesh.vertices, inner[-1][1])
     v = _dents(mesh.vertices, _radial(mesh.vertices), rng, rng.integers(4), 0.15 * rt, (0.01, 0.03))
     if rng.random() < 0.35:  # stepped on: the rim flattens, the base stays round
         v = _squash(v, rng.uniform(0.3, 0.85), np.clip(v[:, 2] / h, 0, 1))
-    return _Shape(v, mesh.faces, _profile_area(outer))
+    return _Shape(v, mesh.faces, _profile_area(outer), pieces)
+
+
+CUP_WALL_SECTORS = 8  # each a 45° slab of wall: its hull stands 3 mm proud of the inner wall
+
+
+def _open_top_pieces(v: np.ndarray, bottom_z: float) -> list[np.ndarray]:
+    """Vertex masks of an open vessel's hulls: the base, and the wall in sectors that share
+    their edges. One hull of a cup is a solid frustum, and a pad or a neighbour that goes into
+    the cup, where the camera sees room, lands on its lid instead."""
+    step = 2 * np.pi / _N_SEG
+    column = np.round(np.arctan2(v[:, 1], v[:, 0]) / step).astype(int) % _N_SEG
+    on_axis = np.hypot(v[:, 0], v[:, 1]) < 1e-9
+    width = _N_SEG // CUP_WALL_SECTORS
+    walls = [~on_axis & ((column - k * width) % _N_SEG <= width) for k in range(CUP_WALL_SECTORS)]
+    return [v[:, 2] <= bottom_z + 1e-9, *walls]
 
 
 _FAMILY: dict[str, Callable[[str, Rng], _Shape]] = {

@@ -16,6 +16,13 @@ from wastesort.world.taxonomy import BIN_RGBA, Bin
 
 BOX = mujoco.mjtGeom.mjGEOM_BOX
 WALL_M = 0.012
+# Rolling resistance, as MuJoCo's rolling friction (m: the resisting torque over the normal force;
+# only contacts of condim 6 have it). Without it a can rolled at 0.3 m/s took 3.8 s and 0.39 m
+# to stop on its hull's facets alone, and half the grasp bench's heaps still had an item rolling
+# after 4 s. The belt's rubber: a rolling-resistance coefficient of about 0.015 for a can of
+# 33 mm radius; a hard floor about 0.006.
+BELT_ROLLING_M = 0.0005
+FLOOR_ROLLING_M = 0.0002
 
 
 def add_box(
@@ -39,7 +46,8 @@ def add_floor(spec: mujoco.MjSpec, size: float, material: str | None = None) -> 
         size=[size / 2, size / 2, 0.05],
         material=material or "",
         rgba=[0.7, 0.7, 0.7, 1] if material is None else [1, 1, 1, 1],
-        friction=[0.8, 0.005, 0.0001],
+        friction=[0.8, 0.005, FLOOR_ROLLING_M],
+        condim=6,
     )
 
 
@@ -206,8 +214,8 @@ def add_belt(
         (1, 1, 1, 1),
         material=material,
         mass=8.0,
-        friction=[0.9, 0.005, 0.0001],
-        condim=4,
+        friction=[0.9, 0.005, BELT_ROLLING_M],
+        condim=6,
     )
     # The belt slides on its frame without contact: touching it would cost 8 box contacts a
     # step and drag the belt by friction.
