@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from wastesort.bench.grasp import GraspBench, run, wilson95
+from wastesort.bench.grasp import GraspBench, reaches_under_a_pad, run, wilson95
 from wastesort.grasp.antipodal import plan_antipodal
 from wastesort.grasp.candidate import GraspConstraints, grasp_frame, hand_collides
 from wastesort.grasp.center import plan_center
@@ -111,6 +111,19 @@ def test_wilson_interval_brackets_the_rate():
     lo, hi = wilson95(95, 100)
     assert lo < 0.95 < hi and hi < 1.0
     assert wilson95(0, 0) == (0.0, 1.0)
+
+
+def test_the_bench_tells_an_item_that_reaches_under_an_open_pad():
+    """Judged on the item's true shape: a 60 mm box between the open pads of a hand centred
+    over it fits; a 100 mm one reaches under them, unless the hand closes across its 60 mm."""
+    hand = robotiq_2f85()
+    # The pads' tips 2 cm down the sides of a box 5 cm tall.
+    X_WG = grasp_frame(np.array([0, 0, 0.03 + hand.reach_open]), [0, 0, -1], [1, 0, 0])
+    narrow, wide = _box_surface((0.06, 0.06, 0.05)), _box_surface((0.10, 0.06, 0.05))
+    assert not reaches_under_a_pad(narrow, X_WG, hand)
+    assert reaches_under_a_pad(wide, X_WG, hand)
+    X_across = grasp_frame(X_WG[:3, 3], [0, 0, -1], [0, 1, 0])
+    assert not reaches_under_a_pad(wide, X_across, hand)
 
 
 def test_center_picks_lift_and_hold_items_on_the_pedestals():
@@ -288,6 +301,7 @@ def test_center_picks_from_heaps_on_the_stopped_belt():
     result = run(GraspBench("center", "conveyor", trials=2, seed=2000))
     assert result["station"] == "conveyor" and result["trials"] == 2
     assert result["success_rate"] >= 0.5
+    assert result["under_a_pad"]["held"] <= result["under_a_pad"]["hands"] <= 2
 
 
 def test_normals_seen_on_a_lid_or_into_a_cup_face_up_and_gpd_grasps_the_lid():

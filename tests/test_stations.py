@@ -144,6 +144,11 @@ def test_pedestal_items_rest_on_their_pedestals():
         p = st.scene.p_W(it.id)
         assert np.linalg.norm(p[:2] - top[:2]) < layout.pedestal_size[0] / 2
         assert p[2] > top[2]
+        # Its true shape, as the grasp bench judges outcomes by: on the pedestal, its box wide.
+        v = st.scene.item_vertices_W(it.id)
+        assert v[:, 2].min() == pytest.approx(top[2], abs=0.003)
+        X = st.scene.X_W(it.id)
+        np.testing.assert_allclose(np.ptp((v - X[:3, 3]) @ X[:3, :3], 0), it.extents, atol=0.001)
 
 
 def test_floor_base_moves_at_commanded_velocity():

@@ -21,7 +21,7 @@ from wastesort import stations
 from wastesort.dataset.generate import SENSOR_CAMERAS
 from wastesort.errors import ConfigError
 from wastesort.grasp.candidate import GraspConstraints
-from wastesort.grasp.hand import robotiq_2f85
+from wastesort.grasp.hand import HandGeometry, robotiq_2f85
 from wastesort.grasp.planners import PLANNERS, plan
 from wastesort.grasp.scorer import FEATURES
 from wastesort.perceive.classify import DetectorClassifier, observed_item
@@ -178,6 +178,21 @@ def plan_for(cfg: GraspBench, s: Scene, **kw):
     )
 
 
+UNDER_A_PAD = "the item reaches under an open pad"
+
+
+def reaches_under_a_pad(p_W: np.ndarray, X_WG: np.ndarray, hand: HandGeometry) -> bool:
+    """Ground truth, for the report only: whether the item's true shape `p_W`, within the pads'
+    band and from their top down, extends past an open pad's inner face. A pad then comes down
+    on it, or closes above its widest part onto a slope that squeezes it out; in a heap that part
+    is mostly out of the camera's sight (the underside of a ball, a carton's far wall)."""
+    q = (p_W - X_WG[:3, 3]) @ X_WG[:3, :3]
+    band = (np.abs(q[:, 1]) < hand.finger_width / 2) & (
+        q[:, 2] > hand.reach_open - hand.finger_depth
+    )
+    return bool(band.any() and np.abs(q[band, 0]).max() > hand.max_stroke / 2)
+
+
 def held(s: Scene, out) -> bool:
     return s.item >= 0 and out.held_body == s.station.scene.item_body[s.item]
 
@@ -193,12 +208,14 @@ def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
     if grasps.best is None:
         return {"kind": kind, "planned": False, "success": False, "reason": grasps.reason,
                 "plan_ms": plan_ms}  # fmt: skip
+    hand, sc = robotiq_2f85(), s.station.scene
     for g in grasps.grasps[: cfg.tries]:  # the next-ranked hand when the arm cannot reach one
-        out = pick(s.station, g, robotiq_2f85(), cfg.force_n)
+        under = s.item >= 0 and reaches_under_a_pad(sc.item_vertices_W(s.item), g.X_WG, hand)
+        out = pick(s.station, g, hand, cfg.force_n)
         if out.reached or out.reason != UNREACHABLE:
             break
     return {"kind": kind, "planned": True, "success": held(s, out), "reason": out.reason,
-            "plan_ms": plan_ms}  # fmt: skip
+            "plan_ms": plan_ms, "under_a_pad": under}  # fmt: skip
 
 
 def collect_outcomes(
@@ -294,7 +311,10 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
     for r in rows:
         if not r["success"]:
             key = r["reason"] or ("slipped or missed" if r["planned"] else "no grasp")
+            if key == "slipped or missed" and r.get("under_a_pad"):
+                key = UNDER_A_PAD
             reasons[key] = reasons.get(key, 0) + 1
+    under = [r["success"] for r in rows if r.get("under_a_pad") and not r["reason"]]
     return {
         "method": cfg.method,
         "station": cfg.station,
@@ -308,4 +328,6 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
         "plan_ms_p95": round(float(np.percentile(plan_ms, 95)), 2) if plan_ms else None,
         "success_by_kind": {k: round(sum(v) / len(v), 3) for k, v in sorted(by_kind.items())},
         "failures": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
+        # Executed hands where the item, in truth, reached under an open pad, and how many held.
+        "under_a_pad": {"hands": len(under), "held": int(sum(under))},
     }

@@ -64,6 +64,18 @@ class Scene:
         dof = self.model.jnt_dofadr[self.model.body_jntadr[self.item_body[item]]]
         self.data.qvel[dof : dof + 6] = 0.0
 
+    def item_vertices_W(self, item: int) -> np.ndarray:
+        """(N, 3) vertices of item `item`'s collision meshes in W, as of the last step: its true
+        shape, for judging a trial's outcome (perception never reads it)."""
+        m, d = self.model, self.data
+        out = []
+        for g in np.nonzero(self.geom_item == item)[0]:
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and m.geom_contype[g]:
+                k = m.geom_dataid[g]
+                v = m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]]
+                out.append(v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
+        return np.vstack(out)
+
     def item_speed(self, item: int) -> float:
         dof = self.model.jnt_dofadr[self.model.body_jntadr[self.item_body[item]]]
         return float(np.linalg.norm(self.data.qvel[dof : dof + 3]))
