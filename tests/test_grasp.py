@@ -288,6 +288,14 @@ def test_grasp_data_resumes_and_the_scorer_fits_from_it(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["rows"] >= 4
     assert len(json.loads(model.read_text())["weights"]) == len(FEATURES)
+    # Refitting over it: the scorer it replaces ranks the same rows, read before it is written.
+    r = subprocess.run(
+        [sys.executable, "-m", "wastesort.cli", "fit-grasp-scorer", "--data", str(out),
+         "--out", str(model), "--compare", str(model), "--json"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    fit = json.loads(r.stdout)
+    assert fit["compared"] == str(model) and 0.5 < fit["auc_compared"] <= 1.0
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"trial": 0, "success": true, "features": {"points": 1}}\n')
     r = subprocess.run(

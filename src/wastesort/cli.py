@@ -389,16 +389,31 @@ def grasp_data(
 def fit_grasp_scorer(
     data: list[Path] = typer.Option(..., help="JSONL from `wastesort grasp-data`; repeatable."),
     out: Path = typer.Option(Path("models/grasp_scorer.json"), help="Scorer to write."),
+    compare: Path = typer.Option(
+        Path("models/grasp_scorer.json"),
+        help="A scorer to rank the same rows with, read before --out is written: does the fit "
+        "beat it? (default: the shipped one)",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Fit GPD's hand scorer (logistic, cross-validated) to simulated outcomes."""
     import numpy as np
 
-    from wastesort.grasp.scorer import cross_validate, fit_logistic, load_outcomes, save_scorer
+    from wastesort.grasp.scorer import (
+        cross_validate,
+        fit_logistic,
+        load_outcomes,
+        load_weights,
+        roc_auc,
+        save_scorer,
+    )
 
     parts = [load_outcomes(d) for d in data]
     X, y = np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
     result = {"rows": len(y)} | cross_validate(X, y)
+    if compare.is_file():  # not fitted to these rows, unless they are the ones it was made from
+        w_cmp = load_weights(compare)
+        result |= {"auc_compared": round(roc_auc(X @ w_cmp, y), 4), "compared": str(compare)}
     w = fit_logistic(X, y)
     names = " ".join(f"--data {d.name}" for d in data)
     save_scorer(out, w, result, f"wastesort fit-grasp-scorer {names}")
