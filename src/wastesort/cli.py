@@ -389,8 +389,8 @@ def grasp_data(
 def fit_grasp_scorer(
     data: list[Path] = typer.Option(..., help="JSONL from `wastesort grasp-data`; repeatable."),
     out: Path = typer.Option(Path("models/grasp_scorer.json"), help="Scorer to write."),
-    compare: Path = typer.Option(
-        Path("models/grasp_scorer.json"),
+    compare: Path | None = typer.Option(
+        None,
         help="A scorer to rank the same rows with, read before --out is written: does the fit "
         "beat it? (default: the shipped one)",
     ),
@@ -400,6 +400,7 @@ def fit_grasp_scorer(
     import numpy as np
 
     from wastesort.grasp.scorer import (
+        DEFAULT_SCORER,
         cross_validate,
         fit_logistic,
         load_outcomes,
@@ -411,6 +412,7 @@ def fit_grasp_scorer(
     parts = [load_outcomes(d) for d in data]
     X, y = np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
     result = {"rows": len(y)} | cross_validate(X, y)
+    compare = compare or DEFAULT_SCORER
     if compare.is_file():  # not fitted to these rows, unless they are the ones it was made from
         w_cmp = load_weights(compare)
         result |= {"auc_compared": round(roc_auc(X @ w_cmp, y), 4), "compared": str(compare)}

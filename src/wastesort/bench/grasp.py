@@ -208,9 +208,11 @@ def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
     if grasps.best is None:
         return {"kind": kind, "planned": False, "success": False, "reason": grasps.reason,
                 "plan_ms": plan_ms}  # fmt: skip
-    hand, sc = robotiq_2f85(), s.station.scene
+    hand = robotiq_2f85()
+    # A hand out of reach leaves the item untouched: its shape holds for the next-ranked one.
+    p_W = s.station.scene.item_vertices_W(s.item) if s.item >= 0 else None
     for g in grasps.grasps[: cfg.tries]:  # the next-ranked hand when the arm cannot reach one
-        under = s.item >= 0 and reaches_under_a_pad(sc.item_vertices_W(s.item), g.X_WG, hand)
+        under = p_W is not None and reaches_under_a_pad(p_W, g.X_WG, hand)
         out = pick(s.station, g, hand, cfg.force_n)
         if out.reached or out.reason != UNREACHABLE:
             break

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from wastesort.world.robots import PANDA, ROBOTIQ_2F85, load_spec
+from wastesort.world.scene import MESH, mesh_vertices_W
 
 
 @dataclass(frozen=True)
@@ -66,12 +67,10 @@ def _pad_boxes(m: mujoco.MjModel, d: mujoco.MjData, bodies: tuple[str, ...]):
 
 def _geom_aabb(m: mujoco.MjModel, d: mujoco.MjData, i: int, X_FW: np.ndarray):
     """Axis-aligned bounds of geom i in frame F (vertices for meshes, corners for primitives)."""
-    R, c = d.geom_xmat[i].reshape(3, 3), d.geom_xpos[i]
-    if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH:
-        k = m.geom_dataid[i]
-        v = m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]] @ R.T + c
+    if m.geom_type[i] == MESH:
+        v = mesh_vertices_W(m, d, i)
     else:
-        h = np.abs(R) @ m.geom_size[i]
+        c, h = d.geom_xpos[i], np.abs(d.geom_xmat[i].reshape(3, 3)) @ m.geom_size[i]
         v = np.array([c - h, c + h])
     v = v @ X_FW[:3, :3].T + X_FW[:3, 3]
     return v.min(0), v.max(0)

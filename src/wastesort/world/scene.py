@@ -15,6 +15,15 @@ import numpy as np
 from wastesort.world.parts import BinSite
 from wastesort.world.taxonomy import Bin, Material
 
+MESH = mujoco.mjtGeom.mjGEOM_MESH
+
+
+def mesh_vertices_W(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """(N, 3) vertices of mesh geom `geom` in W, as of the last forward pass."""
+    k = model.geom_dataid[geom]
+    v = model.mesh_vert[model.mesh_vertadr[k] : model.mesh_vertadr[k] + model.mesh_vertnum[k]]
+    return v @ data.geom_xmat[geom].reshape(3, 3).T + data.geom_xpos[geom]
+
 
 @dataclass(frozen=True)
 class Item:
@@ -67,14 +76,11 @@ class Scene:
     def item_vertices_W(self, item: int) -> np.ndarray:
         """(N, 3) vertices of item `item`'s collision meshes in W, as of the last step: its true
         shape, for judging a trial's outcome (perception never reads it)."""
-        m, d = self.model, self.data
-        out = []
-        for g in np.nonzero(self.geom_item == item)[0]:
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and m.geom_contype[g]:
-                k = m.geom_dataid[g]
-                v = m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]]
-                out.append(v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
-        return np.vstack(out)
+        m = self.model
+        meshes = np.nonzero(
+            (self.geom_item == item) & (m.geom_type == MESH) & (m.geom_contype != 0)
+        )
+        return np.vstack([mesh_vertices_W(m, self.data, g) for g in meshes[0]])
 
     def item_speed(self, item: int) -> float:
         dof = self.model.jnt_dofadr[self.model.body_jntadr[self.item_body[item]]]
