@@ -11,7 +11,12 @@ from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, ob
 from wastesort.perceive.fusion import Observation, associate, fuse
 from wastesort.perceive.labels import MaterialLabel
 from wastesort.perceive.oracle import GroundTruthMasks
-from wastesort.perceive.pipeline import PerceptionSettings, nearest_object, perceive
+from wastesort.perceive.pipeline import (
+    PerceptionSettings,
+    by_nearness,
+    nearest_object,
+    perceive,
+)
 from wastesort.sense.cloud import plane_from_points
 from wastesort.sense.snapshot import capture_all
 from wastesort.world.config_file import station_layout
@@ -147,3 +152,12 @@ def test_the_nearest_object_is_one_in_full_view_where_any_is():
     # where everything is part-hidden, the nearest of them
     only = fuse([hidden], None, 0.05, 0.003)
     assert nearest_object(only, np.zeros(3)).object.occluded == 0.6
+
+
+def test_objects_in_full_view_come_nearest_first():
+    seen = [_obs("top", np.array([[x, 0.0, 0.1]])) for x in (0.4, 0.1, 0.25)]
+    hidden = replace(_obs("top", np.array([[0.0, 0.0, 0.1]])), occluded=0.6)
+    objects = fuse([*seen, hidden], None, 0.05, 0.003)
+    order = by_nearness(objects, np.zeros(3))
+    assert [round(o.distance_m, 2) for o in order] == [0.1, 0.25, 0.4]  # the hidden one left out
+    assert by_nearness([], np.zeros(3)) == []

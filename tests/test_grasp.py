@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from wastesort.bench.grasp import GraspBench, reaches_under_a_pad, run, wilson95
+from wastesort.bench.grasp import (
+    GraspBench,
+    reaches_under_a_pad,
+    run,
+    scene,
+    targets,
+    wilson95,
+)
 from wastesort.grasp.antipodal import plan_antipodal
 from wastesort.grasp.candidate import GraspConstraints, grasp_frame, hand_collides
 from wastesort.grasp.center import plan_center
@@ -59,9 +66,17 @@ def test_center_grasp_closes_across_the_narrow_side():
     assert hand.pad_reach(g.width) < g.position[2] < 0.06  # pads above the floor, TCP below top
 
 
-def test_center_grasp_refuses_what_the_hand_cannot_span():
-    plan = plan_center(_box_surface((0.12, 0.2, 0.05)), robotiq_2f85())
-    assert plan.best is None and "wider than the stroke" in plan.reason
+def test_center_and_gpd_refuse_what_the_hand_cannot_span():
+    from wastesort.grasp.gpd import plan_gpd
+
+    wide = _box_surface((0.09, 0.2, 0.05), yaw=0.4)  # 5 mm wider than the open 2F-85
+    for planner in (plan_center, plan_gpd):
+        plan = planner(wide, robotiq_2f85(), GraspConstraints(support=FLOOR))
+        assert plan.best is None and "wider than the stroke" in plan.reason
+    # 8 cm across: GPD closes across it
+    assert plan_gpd(
+        _box_surface((0.08, 0.2, 0.05)), robotiq_2f85(), GraspConstraints(support=FLOOR)
+    ).best
 
 
 @pytest.mark.parametrize(
@@ -124,6 +139,19 @@ def test_the_bench_tells_an_item_that_reaches_under_an_open_pad():
     assert reaches_under_a_pad(wide, X_WG, hand)
     X_across = grasp_frame(X_WG[:3, 3], [0, 0, -1], [0, 1, 0])
     assert not reaches_under_a_pad(wide, X_across, hand)
+
+
+def test_a_heap_offers_its_objects_nearest_first_each_seen_for_itself():
+    """Where the planner finds no hand on the nearest object, the bench takes the next: each
+    aimed at with its own item, its own surroundings and the one camera that saw it."""
+    s = scene(GraspBench("gpd", "conveyor", trials=1, seed=2000), 0, None)
+    aimed = list(targets(s))
+    assert aimed[0] is s and len(aimed) >= 3
+    d = [a.target.distance_m for a in aimed]
+    assert d == sorted(d)
+    assert len({a.item for a in aimed}) == len(aimed)
+    assert all(a.viewpoint_W is not None for a in aimed)  # the overhead camera alone
+    assert not np.array_equal(aimed[0].surroundings, aimed[1].surroundings)
 
 
 def test_center_picks_lift_and_hold_items_on_the_pedestals():

@@ -1,9 +1,10 @@
 """Grasp benchmark: plan on what the cameras see, then pick it up with the simulated arm.
 
 A trial builds the station with a new seed, perceives (detector or the simulator's masks), takes
-the object nearest the robot, plans with the chosen method, and runs the pick: pre-grasp,
-straight approach, close and hold the grip force, lift 10 cm, hold 2 s. Success: the pads still
-hold that item. Rates carry a 95 % Wilson interval, so a few trials are not over-read.
+the object in full view nearest the robot (the next, where the planner finds no hand on it), plans
+with the chosen method, and runs the pick: pre-grasp, straight approach, close and hold the grip
+force, lift 10 cm, hold 2 s. Success: the pads still hold that item. Rates carry a 95 % Wilson
+interval, so a few trials are not over-read.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -28,7 +29,7 @@ from wastesort.perceive.classify import DetectorClassifier, observed_item
 from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
-from wastesort.perceive.pipeline import PerceptionSettings, nearest_object, perceive
+from wastesort.perceive.pipeline import PerceptionSettings, by_nearness, perceive
 from wastesort.sense.camera import one_render_thread
 from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
@@ -89,6 +90,9 @@ class Scene:
     support: object
     objects: list  # every FusedObject seen: the target's neighbours are obstacles
     surroundings: np.ndarray | None = None  # all the cameras see on the support near the target
+    viewpoint_W: np.ndarray | None = None  # the camera, when only one saw the target
+    frames: list = field(default_factory=list, repr=False)
+    p_W_hand: np.ndarray | None = None  # where the waiting hand is: targets are taken nearest it
 
 
 def build_heap(seed: int, items: int | None = None):
@@ -126,23 +130,39 @@ def scene(
     det = GroundTruthMasks(kinds) if cfg.masks == "truth" else detector
     seen = perceive(frames, det, DetectorClassifier(), PerceptionSettings(support=support))
     p_hand = st.drive.state.X_WG(sc.data)[:3, 3]  # nearest to the hand: the shortest reach
-    target = nearest_object(seen.objects, p_hand)
-    item, around = -1, None
-    if target is not None:
-        item = observed_item(target.object.views[0], frames)
-        p = target.object.p_W
-        c = p.mean(0)
-        # An open hand's half-width past the target's far end. The hand search also slides hands
-        # up to 3 cm across: beyond this, only the other objects' own clouds stand in for them.
-        r = float(np.linalg.norm((p - c)[:, :2], axis=1).max()) + HAND_REACH_M
-        around = np.vstack(
-            [
-                scene_points(f.depth, f.K, f.X_WC, support, c, r, leave_out=own_pixels(target, f))
-                for f in frames
-                if f is not None
-            ]
-        )
-    return Scene(st, target, item, support, seen.objects, around)
+    s = Scene(st, None, -1, support, seen.objects, frames=frames, p_W_hand=p_hand)
+    near = by_nearness(seen.objects, p_hand)
+    return aim(s, near[0]) if near else s
+
+
+def aim(s: Scene, target) -> Scene:
+    """The scene with `target` (a NearestObject) the one to grasp: its item in truth, what the
+    cameras see on the support around it, and the camera if only one saw it."""
+    frames = s.frames
+    item = observed_item(target.object.views[0], frames)
+    p = target.object.p_W
+    c = p.mean(0)
+    # An open hand's half-width past the target's far end. The hand search also slides hands
+    # up to 3 cm across: beyond this, only the other objects' own clouds stand in for them.
+    r = float(np.linalg.norm((p - c)[:, :2], axis=1).max()) + HAND_REACH_M
+    around = np.vstack(
+        [
+            scene_points(f.depth, f.K, f.X_WC, s.support, c, r, leave_out=own_pixels(target, f))
+            for f in frames
+            if f is not None
+        ]
+    )
+    cams = {o.camera for o in target.object.views}
+    eye = next((f.X_WC[:3, 3] for f in frames if f is not None and {f.camera} == cams), None)
+    return replace(s, target=target, item=item, surroundings=around, viewpoint_W=eye)
+
+
+def targets(s: Scene):
+    """`s` aimed at its nearest object in full view, then at each next one: where the planner
+    finds no hand on one object (wider than the stroke, say), the robot takes another."""
+    yield s
+    for t in by_nearness(s.objects, s.p_W_hand)[1:]:
+        yield aim(s, t)
 
 
 def own_pixels(target, frame, grow_px: int = 3) -> np.ndarray:
@@ -168,7 +188,9 @@ def constraints_for(s: Scene, **kw) -> GraspConstraints:
     if s.surroundings is not None and len(s.surroundings):
         others.append(s.surroundings)
     obstacles = np.vstack(others) if others else None
-    return GraspConstraints(support=s.support, obstacles_W=obstacles, **kw)
+    return GraspConstraints(
+        support=s.support, obstacles_W=obstacles, viewpoint_W=s.viewpoint_W, **kw
+    )
 
 
 def plan_for(cfg: GraspBench, s: Scene, **kw):
@@ -187,9 +209,7 @@ def reaches_under_a_pad(p_W: np.ndarray, X_WG: np.ndarray, hand: HandGeometry) -
     on it, or closes above its widest part onto a slope that squeezes it out; in a heap that part
     is mostly out of the camera's sight (the underside of a ball, a carton's far wall)."""
     q = (p_W - X_WG[:3, 3]) @ X_WG[:3, :3]
-    band = (np.abs(q[:, 1]) < hand.finger_width / 2) & (
-        q[:, 2] > hand.reach_open - hand.finger_depth
-    )
+    band = hand.in_pad_band(q)
     return bool(band.any() and np.abs(q[band, 0]).max() > hand.max_stroke / 2)
 
 
@@ -197,16 +217,24 @@ def held(s: Scene, out) -> bool:
     return s.item >= 0 and out.held_body == s.station.scene.item_body[s.item]
 
 
+def kind_of(s: Scene) -> str | None:
+    return s.station.scene.items[s.item].kind if s.item >= 0 else None
+
+
 def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
-    s = scene(cfg, index, detector)
-    if s.target is None:
+    s0 = scene(cfg, index, detector)
+    if s0.target is None:
         return {"kind": None, "planned": False, "success": False, "reason": "nothing seen"}
-    kind = s.station.scene.items[s.item].kind if s.item >= 0 else None
-    t0 = time.perf_counter()
-    grasps = plan_for(cfg, s)
-    plan_ms = 1e3 * (time.perf_counter() - t0)
-    if grasps.best is None:
-        return {"kind": kind, "planned": False, "success": False, "reason": grasps.reason,
+    plan_ms, reason = [], None
+    for s in targets(s0):
+        t0 = time.perf_counter()
+        grasps = plan_for(cfg, s)
+        plan_ms.append(1e3 * (time.perf_counter() - t0))  # per object, as GPD's target reads
+        if grasps.best is not None:
+            break
+        reason = reason or grasps.reason  # the nearest object's: why the heap gave no hand
+    if grasps.best is None:  # the heap counts as its nearest object's
+        return {"kind": kind_of(s0), "planned": False, "success": False, "reason": reason,
                 "plan_ms": plan_ms}  # fmt: skip
     hand = robotiq_2f85()
     # A hand out of reach leaves the item untouched: its shape holds for the next-ranked one.
@@ -216,8 +244,8 @@ def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
         out = pick(s.station, g, hand, cfg.force_n)
         if out.reached or out.reason != UNREACHABLE:
             break
-    return {"kind": kind, "planned": True, "success": held(s, out), "reason": out.reason,
-            "plan_ms": plan_ms, "under_a_pad": under}  # fmt: skip
+    return {"kind": kind_of(s), "planned": True, "success": held(s, out), "reason": out.reason,
+            "plan_ms": plan_ms, "target_rank": len(plan_ms) - 1, "under_a_pad": under}  # fmt: skip
 
 
 def collect_outcomes(
@@ -275,7 +303,7 @@ def _explore_one(cfg: GraspBench, i: int, explore: int) -> dict:
     out = pick(s.station, g, robotiq_2f85(), cfg.force_n)
     if not out.reached:
         return row | {"reason": out.reason}
-    row["kind"] = s.station.scene.items[s.item].kind if s.item >= 0 else None
+    row["kind"] = kind_of(s)
     row["features"] = {k: round(float(v), 5) for k, v in zip(FEATURES, g.features)}
     row["success"] = bool(held(s, out))
     return row
@@ -304,7 +332,7 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
     rows.sort(key=lambda r: r["trial"])
     n = len(rows)
     ok = sum(r["success"] for r in rows)
-    plan_ms = [r["plan_ms"] for r in rows if "plan_ms" in r]
+    plan_ms = [ms for r in rows for ms in r.get("plan_ms", [])]
     by_kind: dict[str, list[int]] = {}
     for r in rows:
         if r["kind"]:
@@ -332,4 +360,6 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
         "failures": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         # Executed hands where the item, in truth, reached under an open pad, and how many held.
         "under_a_pad": {"hands": len(under), "held": int(sum(under))},
+        # Heaps where the planner found no hand on the nearest object and grasped another.
+        "not_the_nearest": sum(r.get("target_rank", 0) > 0 for r in rows),
     }

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from wastesort.sense.cloud import Plane
@@ -48,6 +49,9 @@ class GraspConstraints:
     clearance_m: float = 0.004  # pads stay this far above the support
     max_grasps: int = 10
     obstacles_W: np.ndarray | None = field(default=None, repr=False)  # the other objects' points
+    # Where the one camera that saw the cloud stands, if one did: then the space behind the cloud
+    # is known to be unseen (`hidden.py`). None for clouds fused from several views.
+    viewpoint_W: np.ndarray | None = field(default=None, repr=False)
 
     def with_obstacles(self, p_W: np.ndarray) -> np.ndarray:
         """The points a hand must not run into: the object's own and its neighbours'."""
@@ -90,6 +94,18 @@ def clean_cloud(p_W: np.ndarray | None) -> tuple[np.ndarray, str | None]:
     if len(p_W) < 10:
         return p_W, f"too few valid points ({len(p_W)})"
     return p_W, None
+
+
+def footprint(p_W: np.ndarray, support: Plane) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
+    """The object's minimum-area rectangle on the support (what the conveyor paper takes from
+    the mask): its centre in the support's basis, and its sides as (length, direction in the
+    support's basis), the narrowest first."""
+    q = p_W @ support.basis()
+    (cx, cy), (w, h), angle = cv2.minAreaRect(q[:, :2].astype(np.float32))
+    a = np.radians(angle)
+    axis_w = np.array([np.cos(a), np.sin(a)])
+    sides = [(float(w), axis_w), (float(h), np.array([-axis_w[1], axis_w[0]]))]
+    return np.array([cx, cy]), sorted(sides, key=lambda t: t[0])
 
 
 def deviation_deg(approach: np.ndarray, c: GraspConstraints) -> np.ndarray:

@@ -10,7 +10,6 @@ never into the support.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from wastesort.sense.cloud import Plane
@@ -21,6 +20,7 @@ from .candidate import (
     GraspPlan,
     clean_cloud,
     deviation_deg,
+    footprint,
     grasp_frame,
     hand_collides,
     no_grasp,
@@ -39,12 +39,8 @@ def plan_center(
         return no_grasp(why)
     support = constraints.support or Plane(np.array([0, 0, 1.0]), float(p_W[:, 2].min()))
     B = support.basis()
-    q = p_W @ B
-    (cx, cy), (w, h), angle = cv2.minAreaRect(q[:, :2].astype(np.float32))
-    a = np.radians(angle)
-    axis_w = np.array([np.cos(a), np.sin(a)])
-    axes = [(w, axis_w), (h, np.array([-axis_w[1], axis_w[0]]))]
-    top = float(q[:, 2].max() - support.d)  # the whole height: the top must clear the hand
+    (cx, cy), sides = footprint(p_W, support)
+    top = float((p_W @ B[:, 2]).max() - support.d)  # the whole height: the top must clear the hand
     pad_mid = max(
         top / 2,
         top - hand.finger_depth / 2 - hand.palm_room + 0.001,  # a mm clear of the linkage
@@ -54,7 +50,7 @@ def plan_center(
     if deviation_deg(approach, constraints) > constraints.max_deviation_deg:
         return no_grasp("the support's normal is outside the approach constraint")
     grasps, fits = [], hand.max_stroke - 0.005
-    for rank, (width, ax) in enumerate(sorted(axes, key=lambda t: t[0])):
+    for rank, (width, ax) in enumerate(sides):
         if width > fits:
             continue
         tcp_h = pad_mid - hand.finger_depth / 2 + hand.pad_reach(width)
@@ -65,7 +61,7 @@ def plan_center(
             continue  # a neighbour stands where a pad would go
         grasps.append(Grasp(X, float(width), 1.0 / (1 + rank), "center"))
     if not grasps:
-        if min(w, h) > fits:
-            return no_grasp(f"object wider than the stroke ({min(w, h):.3f} > {fits:.3f} m)", 2)
+        if sides[0][0] > fits:
+            return no_grasp(f"object wider than the stroke ({sides[0][0]:.3f} > {fits:.3f} m)", 2)
         return no_grasp("a neighbour stands where the pads would go", 2)
     return GraspPlan(grasps, None, 2)

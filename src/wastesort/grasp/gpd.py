@@ -12,7 +12,8 @@
        (solved in closed form for all placements at once, `push_depths`), back off one step;
        keep it if the closing region holds points
     5. keep hands whose approach is within Θ of the allowed direction (top-down ± 30° here)
-    6. score each hand and rank
+    6. score each hand and rank; seen from one camera, hands with an open pad in the space
+       hidden behind the object go after the rest (`hidden.py`)
 
 Step 6 is GPD's learned classifier. Here a hand is described by geometric features of the points
 in its closing region (`hand_features`), scored by a logistic model: the one fitted to simulated
@@ -35,10 +36,12 @@ from .candidate import (
     GraspPlan,
     clean_cloud,
     deviation_deg,
+    footprint,
     grasp_frame,
     no_grasp,
 )
 from .hand import HandGeometry
+from .hidden import clear_first, hidden_behind
 from .scorer import load_weights, score
 
 
@@ -101,6 +104,8 @@ def top_centre_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndar
     return c + up * float(((p - c) @ up).max()), np.stack([up, e1, e2], 1)  # b = a × n
 
 
+# Hands down the ranking checked for a pad in hidden space, per grasp returned.
+LOOK_PER_GRASP = 5
 COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these units
 
 
@@ -262,6 +267,14 @@ def plan_gpd(
     p_W, why = clean_cloud(p_W)
     if why:
         return no_grasp(why)
+    if constraints.support is not None:
+        # Wider than the open gap across every heading seen from above, the object leaves a
+        # top-down hand only a corner or an edge to pinch, and the squeeze wedges it out.
+        narrowest = footprint(p_W, constraints.support)[1][0][0]
+        if narrowest > hand.max_stroke:
+            return no_grasp(
+                f"object wider than the stroke ({narrowest:.3f} > {hand.max_stroke:.3f} m)"
+            )
     rng = rng or np.random.default_rng(0)
     p = voxel_down(p_W, 0.004)  # step 1
     if len(p) < 10:
@@ -283,7 +296,12 @@ def plan_gpd(
         return no_grasp("no collision-free hand holds points in its closing region")
     X, feats = zip(*hands)
     probs = score(np.array(feats), weights)
-    order = np.argsort(-probs)[: constraints.max_grasps]
+    order = np.argsort(-probs)
+    if constraints.viewpoint_W is not None:
+        hidden = hidden_behind(p, constraints.viewpoint_W, constraints.support)
+        keep = constraints.max_grasps
+        order = clear_first(order, X, hidden, hand, keep, LOOK_PER_GRASP * keep)
+    order = order[: constraints.max_grasps]
     grasps = [
         Grasp(X[i], _closing_width(X[i], p, hand), float(probs[i]), "gpd", feats[i]) for i in order
     ]
@@ -293,7 +311,6 @@ def plan_gpd(
 def _closing_width(X_WG: np.ndarray, p: np.ndarray, hand: HandGeometry) -> float:
     """Extent of the points between the pads along the closing axis: what the pads will span."""
     p_G = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
-    inside = (np.abs(p_G[:, 0]) < hand.max_stroke / 2) & (np.abs(p_G[:, 1]) < hand.finger_width / 2)
-    inside &= p_G[:, 2] > hand.reach_open - hand.finger_depth
+    inside = hand.in_pad_band(p_G) & (np.abs(p_G[:, 0]) < hand.max_stroke / 2)
     x = p_G[inside, 0]
     return float(x.max() - x.min()) if len(x) else 0.0

@@ -41,6 +41,13 @@ class HandGeometry:
         f = min(max(width / self.max_stroke, 0.0), 1.0)
         return self.reach_closed + f * (self.reach_open - self.reach_closed)
 
+    def in_pad_band(self, p_G: np.ndarray) -> np.ndarray:
+        """Which points (in G) lie within the pads' width and from the open pads' top down: what
+        the pads close across, or, past their open gap, what they come down on or above."""
+        return (np.abs(p_G[:, 1]) < self.finger_width / 2) & (
+            p_G[:, 2] > self.reach_open - self.finger_depth
+        )
+
     def X_WT(self, X_WG: np.ndarray) -> np.ndarray:
         """The TCP site's pose that realises grasp pose X_WG."""
         x = np.asarray(self.closing_in_tcp, float)

@@ -123,7 +123,9 @@ def plan_on_cloud(
         return result
     reasons = []
     for k, (obj, plane) in enumerate(zip(objects, supports)):
-        constraints = GraspConstraints(approach_W=tuple(-plane.n), support=plane)
+        constraints = GraspConstraints(
+            approach_W=tuple(-plane.n), support=plane, viewpoint_W=np.zeros(3)
+        )
         plan = plan_grasps(method, obj, hand, constraints, rng=rng)
         result.grasps += [(k, g) for g in plan.grasps]
         if plan.reason:

@@ -145,16 +145,30 @@ class NearestObject:
     object: FusedObject
 
 
+def by_nearness(
+    objects: list[FusedObject], p_W_robot: np.ndarray, max_occluded: float = MAX_OCCLUDED
+) -> list[NearestObject]:
+    """The objects in full view (no more than `max_occluded` of the outline hidden in the best
+    view), or all where none is, nearest the robot first: a heap is cleared from the top, since
+    a hidden object's cloud misplaces its grasp."""
+    in_view = [o for o in objects if o.occluded <= max_occluded] or objects
+    dist = [float(np.linalg.norm((o.p_WO - p_W_robot)[:2])) for o in in_view]
+    return [
+        NearestObject(
+            in_view[i].p_WO,
+            dist[i],
+            in_view[i].p_W,
+            in_view[i].material,
+            in_view[i].bin,
+            in_view[i],
+        )  # fmt: skip
+        for i in np.argsort(dist, kind="stable")
+    ]
+
+
 def nearest_object(
     objects: list[FusedObject], p_W_robot: np.ndarray, max_occluded: float = MAX_OCCLUDED
 ) -> NearestObject | None:
-    """The object nearest the robot among those in full view (no more than `max_occluded` of
-    the outline hidden in the best view), or among all where none is: a heap is cleared from
-    the top, since a hidden object's cloud misplaces its grasp."""
-    if not objects:
-        return None
-    in_view = [o for o in objects if o.occluded <= max_occluded] or objects
-    dist = [float(np.linalg.norm((o.p_WO - p_W_robot)[:2])) for o in in_view]
-    i = int(np.argmin(dist))
-    o = in_view[i]
-    return NearestObject(o.p_WO, dist[i], o.p_W, o.material, o.bin, o)
+    """The first of `by_nearness`, or None when nothing was seen."""
+    near = by_nearness(objects, p_W_robot, max_occluded)
+    return near[0] if near else None

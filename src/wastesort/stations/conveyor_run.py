@@ -228,7 +228,8 @@ class ConveyorRun:
                 continue
             others = [x.p_W for x in now.objects if x is not o]
             cons = GraspConstraints(support=self.eyes.settings.support,
-                                    obstacles_W=np.vstack(others) if others else None)  # fmt: skip
+                                    obstacles_W=np.vstack(others) if others else None,
+                                    viewpoint_W=self.eyes.p_W_eye)  # fmt: skip
             g = plan(cfg.picker, o.p_W, self.hand, cons, o.p_W, rng=np.random.default_rng(k))
             if g.best is not None:
                 usable.append(k)

@@ -48,10 +48,12 @@ class Eyes:
             self.classifier = DetectorClassifier()
         self.settings = PerceptionSettings(support=support_plane(st, "conveyor"))
         self.looks = 0
+        self.p_W_eye = None  # where the camera stood at the last look
 
     def look(self) -> Seen:
         sc = self.st.scene
         frame = self.camera.capture(sc.data, sc.geom_item)
+        self.p_W_eye = frame.X_WC[:3, 3].copy()
         seen = perceive([frame], self.masks, self.classifier, self.settings, seed=self.looks)
         self.looks += 1
         tracks, items = [], []
