@@ -153,17 +153,8 @@ def by_nearness(
     a hidden object's cloud misplaces its grasp."""
     in_view = [o for o in objects if o.occluded <= max_occluded] or objects
     dist = [float(np.linalg.norm((o.p_WO - p_W_robot)[:2])) for o in in_view]
-    return [
-        NearestObject(
-            in_view[i].p_WO,
-            dist[i],
-            in_view[i].p_W,
-            in_view[i].material,
-            in_view[i].bin,
-            in_view[i],
-        )  # fmt: skip
-        for i in np.argsort(dist, kind="stable")
-    ]
+    ranked = sorted(zip(dist, in_view), key=lambda t: t[0])  # stable: ties keep their order
+    return [NearestObject(o.p_WO, d, o.p_W, o.material, o.bin, o) for d, o in ranked]
 
 
 def nearest_object(
