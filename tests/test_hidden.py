@@ -1,4 +1,4 @@
-"""The space one camera cannot see behind a cloud, and hands whose pads straddle it."""
+"""The space one camera cannot see behind a cloud, and hands with an open pad in it."""
 
 import numpy as np
 

@@ -92,7 +92,7 @@ class Scene:
     surroundings: np.ndarray | None = None  # all the cameras see on the support near the target
     viewpoint_W: np.ndarray | None = None  # the camera, when only one saw the target
     frames: list = field(default_factory=list, repr=False)
-    p_W_hand: np.ndarray | None = None  # where the waiting hand is: targets are taken nearest it
+    ranked: list = field(default_factory=list)  # the objects to aim at, nearest the hand first
 
 
 def build_heap(seed: int, items: int | None = None):
@@ -130,8 +130,8 @@ def scene(
     det = GroundTruthMasks(kinds) if cfg.masks == "truth" else detector
     seen = perceive(frames, det, DetectorClassifier(), PerceptionSettings(support=support))
     p_hand = st.drive.state.X_WG(sc.data)[:3, 3]  # nearest to the hand: the shortest reach
-    s = Scene(st, None, -1, support, seen.objects, frames=frames, p_W_hand=p_hand)
     near = by_nearness(seen.objects, p_hand)
+    s = Scene(st, None, -1, support, seen.objects, frames=frames, ranked=near)
     return aim(s, near[0]) if near else s
 
 
@@ -161,7 +161,7 @@ def targets(s: Scene):
     """`s` aimed at its nearest object in full view, then at each next one: where the planner
     finds no hand on one object (wider than the stroke, say), the robot takes another."""
     yield s
-    for t in by_nearness(s.objects, s.p_W_hand)[1:]:
+    for t in s.ranked[1:]:
         yield aim(s, t)
 
 

@@ -1,10 +1,10 @@
 """The space one camera cannot see: behind an object's seen surface, along the camera's rays.
 
 From one viewpoint an object's cloud is its near side only, and what lies behind it may be more
-of the object: a paper ball's lower half, a carton's far wall, the side of a can turned away. A
-hand whose pads straddle such space just outside their open gap may come down on the object, or
-close above its widest part, on a slope that squeezes it out as the hand lifts. GPD's grasp
-images carry the unobserved space as channels of their own (ten Pas et al., 2017) for this.
+of the object: a paper ball's lower half, a carton's far wall, the side of a can turned away. An
+open pad in such space may come down on the object, or close above its widest part, on a slope
+that squeezes it out as the hand lifts. GPD's grasp images carry the unobserved space as
+channels of their own (ten Pas et al., 2017) for this.
 """
 
 from __future__ import annotations
