@@ -67,16 +67,16 @@ def local_frames(
     """(S, 3, 3): columns n, b, a of each sample's reference frame (step 3); and (S,): whether
     the patch is flat, where the curvature axis a is noise."""
     tree = cKDTree(p)
-    out, flat = np.empty((len(samples), 3, 3)), np.zeros(len(samples), bool)
-    for k, s in enumerate(samples):
-        idx = tree.query_ball_point(s, radius)
-        N = n[idx] if len(idx) >= 3 else n[tree.query(s, 3)[1]]
-        vals, vecs = np.linalg.eigh(N.T @ N)
-        normal = vecs[:, 2] * np.sign(vecs[:, 2] @ N.mean(0) or 1.0)
-        axis = vecs[:, 0]
-        out[k] = np.stack([normal, np.cross(axis, normal), axis], 1)
-        flat[k] = vals[1] < FLAT_RATIO * vals[2]
-    return out, flat
+    nearest = tree.query(samples, 3)[1]
+    M, mean = np.empty((len(samples), 3, 3)), np.empty((len(samples), 3))
+    for k, idx in enumerate(tree.query_ball_point(samples, radius)):
+        N = n[idx] if len(idx) >= 3 else n[nearest[k]]
+        M[k], mean[k] = N.T @ N, N.mean(0)
+    vals, vecs = np.linalg.eigh(M)
+    side = np.sign(np.einsum("si,si->s", vecs[:, :, 2], mean))
+    normal, axis = vecs[:, :, 2] * np.where(side == 0, 1.0, side)[:, None], vecs[:, :, 0]
+    frames = np.stack([normal, np.cross(axis, normal), axis], -1)
+    return frames, vals[:, 1] < FLAT_RATIO * vals[:, 2]
 
 
 def across_object_frames(frames: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -84,15 +84,10 @@ def across_object_frames(frames: np.ndarray, p: np.ndarray) -> np.ndarray:
     runs along the object's narrowest extent in the patch's plane. On a flat face the curvature
     axis points anywhere, so the hand search closes across a box or a bag at a random heading,
     mostly too wide for the stroke; the object's own shape says which heading fits."""
-    C = np.cov(p.T)
-    out = np.empty_like(frames)
-    for k, F in enumerate(frames):
-        normal = F[:, 0]
-        P = np.eye(3) - np.outer(normal, normal)
-        vecs = np.linalg.eigh(P @ C @ P)[1]
-        closing = vecs[:, 1]  # the in-plane minor axis; [:, 0] is the normal, variance 0
-        out[k] = np.stack([normal, closing, np.cross(normal, closing)], 1)
-    return out
+    normal = frames[:, :, 0]
+    P = np.eye(3) - normal[:, :, None] * normal[:, None, :]
+    closing = np.linalg.eigh(P @ np.cov(p.T) @ P)[1][:, :, 1]  # [:, :, 0] is the normal
+    return np.stack([normal, closing, np.cross(normal, closing)], -1)
 
 
 def top_centre_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndarray]:
@@ -112,21 +107,24 @@ COM_SCALE_M = 0.03  # offsets of the object's centroid are measured in these uni
 def hand_features(
     p_G: np.ndarray,
     n_x: np.ndarray,
+    starts: np.ndarray,
     shifts: np.ndarray,
     width: float,
     hand: HandGeometry,
-    tilt: float,
+    tilt: np.ndarray,
     p_GO: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Features of the object's points in the closing region of an open hand at each of its
-    placements, and whether that region holds enough points (5) to describe.
+    """Features of the object's points in the closing region of each open hand at each of its
+    placements (H, placements, 9), and whether that region holds enough points (5) to describe.
 
-    `p_G`: the object's points in the frame of a hand whose placements are it moved by each of
-    `shifts` (m, 3) within its own frame; `n_x`: each point's normal along the closing axis;
-    `tilt`: the approach's deviation over the allowed one; `p_GO`: the object's centroid in that
-    frame. A hand far from the centroid along the fingers holds the object's weight at a lever
-    arm, and the pads' grip lets it turn out of them."""
-    q = p_G[None] - shifts[:, None]  # (placements, points, 3)
+    `p_G`: the object's points in the frame of their hand, hand after hand from `starts`, and
+    `n_x` their normals along its closing axis; each placement is its hand moved by
+    `shifts` (H, placements, 3) within its own frame; `tilt` (H,): the approach's deviation over
+    the allowed one; `p_GO` (H, 3): the object's centroid in each hand's frame. A hand far from
+    the centroid along the fingers holds the object's weight at a lever arm, and the pads' grip
+    lets it turn out of them."""
+    hand_of = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(p_G)]))
+    q = p_G[:, None] - shifts[hand_of]  # (points, placements, 3)
     reach = hand.pad_reach(width)
     inside = (
         (np.abs(q[..., 0]) < width / 2)
@@ -134,66 +132,66 @@ def hand_features(
         & (q[..., 2] > reach - hand.finger_depth)
         & (q[..., 2] < reach)
     )
-    k = inside.sum(1)
-    x_max = np.where(inside, q[..., 0], -np.inf).max(1)
-    x_min = np.where(inside, q[..., 0], np.inf).min(1)
-    depth = (reach - np.where(inside, q[..., 2], np.inf).min(1)) / hand.finger_depth
-    across = (inside * np.abs(n_x)).sum(1) / np.maximum(k, 1)
-    p_GO = p_GO - shifts
+    k = np.add.reduceat(inside.astype(np.int64), starts)
+    x_max = np.maximum.reduceat(np.where(inside, q[..., 0], -np.inf), starts)
+    x_min = np.minimum.reduceat(np.where(inside, q[..., 0], np.inf), starts)
+    z_min = np.minimum.reduceat(np.where(inside, q[..., 2], np.inf), starts)
+    across = np.add.reduceat(inside * np.abs(n_x)[:, None], starts)
+    p_GO = p_GO[:, None] - shifts
     with np.errstate(invalid="ignore"):  # placements with no points are dropped by the caller
         feats = np.stack(
             [
                 np.log1p(k) / 5.0,
                 (x_max - x_min) / width,
                 1.0 - np.abs(x_max + x_min) / width,
-                np.minimum(depth, 1.0),
-                across,
-                np.full(len(k), tilt),
-                np.minimum(np.abs(p_GO[:, 1]) / COM_SCALE_M, 3.0),
-                np.minimum(np.abs(p_GO[:, 0]) / COM_SCALE_M, 3.0),
-                np.ones(len(k)),
+                np.minimum((reach - z_min) / hand.finger_depth, 1.0),
+                across / np.maximum(k, 1),
+                np.broadcast_to(tilt[:, None], k.shape),
+                np.minimum(np.abs(p_GO[..., 1]) / COM_SCALE_M, 3.0),
+                np.minimum(np.abs(p_GO[..., 0]) / COM_SCALE_M, 3.0),
+                np.ones(k.shape),
             ],
-            1,
+            -1,
         )
     return feats, k >= 5
 
 
 def push_depths(
     p_G: np.ndarray,
+    starts: np.ndarray,
     X_start: np.ndarray,
     offsets: np.ndarray,
     width: float,
     hand: HandGeometry,
     c: GraspConstraints,
 ) -> np.ndarray:
-    """For the open hand at X_start slid by each of `offsets` along its closing axis: how far it
-    can move along its approach before a pad meets a point, a point meets the hand behind the
-    pads, or the pads reach the support; −1 where a pad already overlaps a point (step 4's hand
-    search, solved in closed form for all finger placements at once instead of stepping).
-    `p_G` holds the object's points and its neighbours', in X_start's frame."""
-    near = np.abs(p_G[:, 1]) <= hand.finger_width / 2
-    x = np.abs(p_G[near, 0][:, None] - offsets[None, :])  # (points, placements)
-    z = p_G[near, 2][:, None]
+    """For each open hand at X_start (H, 4, 4) slid by each of `offsets` along its closing axis:
+    how far it can move along its approach before a pad meets a point, a point meets the hand
+    behind the pads, or the pads reach the support; −1 where a pad already overlaps a point
+    (step 4's hand search, solved in closed form for all hands and finger placements at once
+    instead of stepping). `p_G` holds the points near each hand (the object's and its
+    neighbours'), in its frame, hand after hand from `starts`."""
+    near = (np.abs(p_G[:, 1]) <= hand.finger_width / 2)[:, None]
+    x = np.abs(p_G[:, 0, None] - offsets[None, :])  # (points, placements)
+    z = p_G[:, 2, None]
     reach = hand.pad_reach(width)
-    slab = (x >= width / 2) & (x <= width / 2 + hand.finger_thickness)
+    slab = near & (x >= width / 2) & (x <= width / 2 + hand.finger_thickness)
     ahead = np.where(slab, z - reach, np.inf)  # a pad's leading edge meets the point after this
-    overlap = np.any((ahead < 0) & (ahead > -hand.finger_depth), axis=0)
-    out = np.where(ahead >= 0, ahead, np.inf).min(axis=0, initial=np.inf)
-    inner = np.where(x < width / 2, z - reach + hand.finger_depth + hand.palm_room, np.inf)
-    out = np.minimum(out, inner.min(axis=0, initial=np.inf))
+    overlap = np.logical_or.reduceat((ahead < 0) & (ahead > -hand.finger_depth), starts)
+    out = np.minimum.reduceat(np.where(ahead >= 0, ahead, np.inf), starts)
+    inner = np.where(near & (x < width / 2), z - reach + hand.finger_depth + hand.palm_room, np.inf)
+    out = np.minimum(out, np.minimum.reduceat(inner, starts))
     if c.support is not None:
-        down = -(X_start[:3, 2] @ c.support.n)
-        if down > 1e-6:
-            tip = X_start[:3, 3] + X_start[:3, 2] * reach
-            corners = tip + np.outer(
-                np.r_[
-                    offsets - width / 2 - hand.finger_thickness,
-                    offsets + width / 2 + hand.finger_thickness,
-                ],
-                X_start[:3, 0],
-            )
-            h = c.support.height(corners).reshape(2, -1).min(axis=0)
-            out = np.minimum(out, (h - c.clearance_m) / down)
+        down = -(X_start[:, :3, 2] @ c.support.n)
+        tip = X_start[:, :3, 3] + X_start[:, :3, 2] * reach
+        edges = np.r_[
+            offsets - width / 2 - hand.finger_thickness,
+            offsets + width / 2 + hand.finger_thickness,
+        ]
+        corners = tip[:, None] + edges[None, :, None] * X_start[:, None, :3, 0]
+        h = c.support.height(corners.reshape(-1, 3)).reshape(len(tip), 2, -1).min(axis=1)
+        towards = down > 1e-6
+        out[towards] = np.minimum(out[towards], (h[towards] - c.clearance_m) / down[towards, None])
     return np.where(overlap, -1.0, out)
 
 
@@ -217,6 +215,19 @@ def hand_orientations(
     return np.nonzero(keep)[0], approach[keep], closing[keep]
 
 
+def hand_points(
+    p_all: np.ndarray, X_start: np.ndarray, hand: HandGeometry
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points in the slab each hand's fingers sweep across their width, the only ones that
+    bear on it: (hand index, point index, the point in that hand's frame), hand after hand. The
+    slab is widened by a hair so that rounding here cannot drop a point the exact tests keep."""
+    y_W = X_start[:, :3, 1]
+    off_slab = np.abs(y_W @ p_all.T - np.sum(X_start[:, :3, 3] * y_W, 1)[:, None])  # (H, N)
+    h, i = np.nonzero(off_slab <= hand.finger_width / 2 + 1e-9)
+    p_G = np.einsum("kj,kji->ki", p_all[i] - X_start[h, :3, 3], X_start[h, :3, :3])
+    return h, i, p_G
+
+
 def candidate_hands(
     p: np.ndarray,
     n: np.ndarray,
@@ -225,31 +236,34 @@ def candidate_hands(
     hand: HandGeometry,
     c: GraspConstraints,
     s: GpdSettings,
-):
+) -> tuple[np.ndarray, np.ndarray]:
     """Steps 4–5: collision-free hands with points in their closing region, as (X_WG, features)."""
     width = hand.max_stroke - 0.005
-    p_WO = p.mean(0)
-    p_all = c.with_obstacles(p)  # the object's points first
     offsets = np.asarray(s.offsets_m, float)
     which, approach, closing = hand_orientations(frames, c, s)
     # Each hand starts with the pads' leading edge just outside the surface, then pushes in.
     start = samples[which] - approach * (hand.pad_reach(width) + 0.01)
     X_start = grasp_frame(start, approach, closing)
-    tilts = deviation_deg(X_start[:, :3, 2], c) / c.max_deviation_deg
-    for X0, tilt in zip(X_start, tilts):
-        # Every placement is X0 moved within its own frame: points are put in G once.
-        p_G0 = (p_all - X0[:3, 3]) @ X0[:3, :3]
-        d = np.minimum(push_depths(p_G0, X0, offsets, width, hand, c), s.max_push_m) - s.step_m
-        clear = d >= 0
-        if not clear.any():
-            continue
-        shifts = np.stack([offsets[clear], np.zeros(clear.sum()), d[clear]], 1)
-        n_x, p_GO0 = n @ X0[:3, 0], (p_WO - X0[:3, 3]) @ X0[:3, :3]
-        feats, held = hand_features(p_G0[: len(p)], n_x, shifts, width, hand, tilt, p_GO0)
-        for (y, _, dz), f in zip(shifts[held], feats[held]):
-            X = X0.copy()
-            X[:3, 3] += X0[:3, 2] * dz + X0[:3, 0] * y
-            yield X, f
+    h, i, p_G = hand_points(c.with_obstacles(p), X_start, hand)  # the object's points first
+    own = i < len(p)
+    if not own.any():
+        return np.empty((0, 4, 4)), np.empty((0, 9))
+    near, starts = np.unique(h, return_index=True)
+    d = np.minimum(push_depths(p_G, starts, X_start[near], offsets, width, hand, c), s.max_push_m)
+    # Only hands with some of the object near them can hold it: the features read its points.
+    mine, first = np.unique(h[own], return_index=True)
+    d = d[np.searchsorted(near, mine)] - s.step_m
+    n_x = np.einsum("kj,kj->k", n[i[own]], X_start[h[own], :3, 0])
+    X_start = X_start[mine]
+    # Every placement is its hand moved within its own frame: points are put in G once.
+    shifts = np.stack(np.broadcast_arrays(offsets, 0.0, d), -1)  # (H, placements, 3)
+    tilt = deviation_deg(X_start[:, :3, 2], c) / c.max_deviation_deg
+    p_GO = np.einsum("hj,hji->hi", p.mean(0) - X_start[:, :3, 3], X_start[:, :3, :3])
+    feats, held = hand_features(p_G[own], n_x, first, shifts, width, hand, tilt, p_GO)
+    k, j = np.nonzero((d >= 0) & held)
+    X = X_start[k].copy()
+    X[:, :3, 3] += X[:, :3, 2] * d[k, j, None] + X[:, :3, 0] * offsets[j, None]
+    return X, feats[k, j]
 
 
 def plan_gpd(
@@ -291,11 +305,10 @@ def plan_gpd(
         top, F_top = top_centre_frame(p, constraints.support)
         frames = np.concatenate([frames, across_object_frames(F_top[None], p)])
         samples = np.concatenate([samples, top[None]])
-    hands = list(candidate_hands(p, n, frames, samples, hand, constraints, settings))
-    if not hands:
+    X, feats = candidate_hands(p, n, frames, samples, hand, constraints, settings)
+    if not len(X):
         return no_grasp("no collision-free hand holds points in its closing region")
-    X, feats = zip(*hands)
-    probs = score(np.array(feats), weights)
+    probs = score(feats, weights)
     order = np.argsort(-probs)
     if constraints.viewpoint_W is not None:
         hidden = hidden_behind(p, constraints.viewpoint_W, constraints.support)
@@ -305,7 +318,7 @@ def plan_gpd(
     grasps = [
         Grasp(X[i], _closing_width(X[i], p, hand), float(probs[i]), "gpd", feats[i]) for i in order
     ]
-    return GraspPlan(grasps, None, len(hands))
+    return GraspPlan(grasps, None, len(X))
 
 
 def _closing_width(X_WG: np.ndarray, p: np.ndarray, hand: HandGeometry) -> float:
