@@ -87,6 +87,7 @@ def test_a_run_is_the_same_for_the_same_seed():
         (["--belt-speed", "3"], "belt_speed"),
         (["--model", "no_such.onnx"], "no_such.onnx"),
         (["--schedule", "random"], "schedule"),
+        (["--throw", "lob"], "throw"),
         (["--item-velocity", "guess"], "item_velocity"),
         (["--config", "no_such_layout.toml"], "no_such_layout.toml"),
     ],

@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -146,6 +147,59 @@ def test_a_real_toss_lands_in_its_bin(tmp_path):
     row = json.loads(out.read_text())
     assert row["landed_in"] == row["bin"] and np.hypot(*row["landing_error_m"]) < 0.1
     assert 0.0 < row["release_delay_s"] < 0.05  # the 2F-85 lets go within a few steps
+
+
+def test_a_real_arc_throw_lands_in_its_bin(tmp_path):
+    """The item let go at the end of one joint move, the base's turn carrying it."""
+    out = tmp_path / "tosses.jsonl"
+    r = subprocess.run(
+        [sys.executable, "-m", "wastesort.cli", "bench", "toss", "--trials", "1", "--throw",
+         "arc", "--json", "--out", str(out)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert result["throw"] == "arc" and result["thrown"] == 1 and result["toss_accuracy"] == 1.0
+    row = json.loads(out.read_text())
+    assert row["landed_in"] == row["bin"] and np.hypot(*row["landing_error_m"]) < 0.1
+    # The item leaves at the planned velocity: the release state was reached on time.
+    assert abs(row["release_speed"] / row["speed"] - 1) < 0.05 and abs(row["heading_error_deg"]) < 3
+
+
+def test_arc_release_states_move_the_tool_as_ballistics_asks():
+    from wastesort import stations
+    from wastesort.motion.cartesian import tcp_jacobian
+    from wastesort.stations.arc_throw import arc_trajectory, plan_bin_arcs, release_state
+    from wastesort.stations.pick import SPEED_FRACTION
+    from wastesort.stations.throw import bin_target, toss_limits
+    from wastesort.world.config_file import station_layout
+
+    st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
+    target, limits = bin_target(st, st.scene.bins[2]), toss_limits(st)
+    plans = plan_bin_arcs(st, target, limits, ReleaseNoise(), keep=3)
+    assert len(plans) == 3 and all(p.hit_probability > 0.95 for p in plans)
+    lim = st.drive.servo.limits.scaled(SPEED_FRACTION)
+    q0 = np.asarray(st.layout.arm_ready, float)
+    for plan in plans:
+        # The drag-free flight from the release lands on the bin's centre.
+        p = landing(plan.p_release_W, plan.v_flight_W, float(target.p_W[2]))
+        assert np.hypot(*(p - target.p_W)[:2]) < 1e-6
+        q_R, qd_R = release_state(st.drive, plan, q0, q0, np.asarray(lim.v_max))
+        J = tcp_jacobian(st.drive.ik, q_R)
+        np.testing.assert_allclose(J[:3] @ qd_R, plan.v_release_W, atol=1e-6)
+        np.testing.assert_allclose(J[3:5] @ qd_R, 0.0, atol=1e-6)  # no pitch or roll: tool down
+        np.testing.assert_allclose(st.drive.ik.fk(q_R)[:3, 3], plan.p_release_W, atol=2e-3)
+        trajectory, t_release = arc_trajectory(st.drive, q0, q_R, qd_R, limits, SPEED_FRACTION)
+        q, qd = trajectory.at(t_release)[:2]
+        np.testing.assert_allclose(q, q_R, atol=1e-6)
+        np.testing.assert_allclose(qd, qd_R, atol=1e-6)
+        # On at the release velocity for the margin, then at rest.
+        np.testing.assert_allclose(trajectory.at(t_release + limits.margin_s)[1], qd_R, atol=1e-6)
+        np.testing.assert_allclose(trajectory.at(trajectory.duration)[1], 0.0, atol=1e-6)
+    # A kind that flies short is thrown faster from the same release point.
+    faster = replace(plans[0], flight_ratio=0.9)
+    assert faster.speed == pytest.approx(plans[0].speed / 0.9)
+    assert np.array_equal(faster.p_release_W, plans[0].p_release_W)
 
 
 def test_the_bins_tosses_do_not_depend_on_where_the_arm_stands():

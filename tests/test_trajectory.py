@@ -14,6 +14,7 @@ from wastesort.motion.trajectory import (
     median_plan_us,
     plan_joint_move,
     plan_quintic,
+    plan_stop,
     plan_via,
 )
 
@@ -260,3 +261,20 @@ def test_joint_move_stretched_to_a_minimum_duration_arrives_then_with_its_goal_v
     # A minimum below the optimum changes nothing.
     short = plan_joint_move(q0, q1, UR5E, qd_goal=qd1, min_duration=0.01)
     assert short.trajectory.duration == pytest.approx(fastest.trajectory.duration, abs=1e-9)
+
+
+def test_stop_from_moving_comes_to_rest_within_the_limits_and_refuses_an_overshoot():
+    q, qd = np.zeros(6), np.array([2.5, -1.0, 0.5, 0.0, 0.0, -3.0])
+    res = plan_stop(q, qd, UR5E)
+    assert res.ok, res.reason
+    q0, qd0 = res.trajectory.at(0.0)[:2]
+    np.testing.assert_allclose(q0, q, atol=TOL)
+    np.testing.assert_allclose(qd0, qd, atol=TOL)
+    q_end, qd_end, qdd_end = res.trajectory.at(res.trajectory.duration)
+    np.testing.assert_allclose(qd_end, 0.0, atol=TOL)
+    np.testing.assert_allclose(qdd_end, 0.0, atol=TOL)
+    assert np.all(np.sign(q_end - q)[qd != 0] == np.sign(qd[qd != 0]))  # it runs on as it brakes
+    _assert_within(res.trajectory, UR5E)
+    near_limit = np.array(UR5E.q_max) - 1e-3
+    res = plan_stop(near_limit, np.full(6, 3.0), UR5E)
+    assert not res.ok and "overshoot" in res.reason, res.reason

@@ -31,6 +31,8 @@ console = Console()
 
 STATION_HELP = "conveyor | pedestals | floor"
 LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, ...)."
+THROW_DEFAULT = "line"
+THROW_HELP = "line (seed 001's move_L toss) | arc (let go at the end of one joint move)"
 
 
 def report(result: dict, as_json: bool, title: str, skip: tuple[str, ...] = ()) -> None:
@@ -427,6 +429,7 @@ def fit_grasp_scorer(
 def run_station(
     station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
     placement: str = typer.Option("toss", help="toss | place"),
+    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
     items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
     minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
@@ -462,7 +465,7 @@ def run_station(
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
     cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks, picker,
                     schedule, seed, residual, vlm=vlm, item_velocity=item_velocity,
-                    layout_file=None if config is None else str(config))  # fmt: skip
+                    layout_file=None if config is None else str(config), throw=throw)  # fmt: skip
     cfg.validate()
     if masks == "model":
         from wastesort.perceive.detector import Detector
@@ -614,6 +617,7 @@ def bench_toss(
         True, help="Correct each kind's speed by models/toss_residual.json."
     ),
     grip: float = typer.Option(15.0, help="Grip force, N."),
+    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
     workers: int = typer.Option(1, help="Processes running trials in parallel."),
     out: Path | None = typer.Option(
         None, help="JSONL of every throw (input of fit-toss-residual)."
@@ -623,7 +627,7 @@ def bench_toss(
     """Pick and throw at the conveyor's bins: accuracy, landing error, measured release noise."""
     from wastesort.bench.toss import TossBench, run
 
-    cfg = TossBench(trials, seed, residual, grip)
+    cfg = TossBench(trials, seed, residual, grip, throw)
     cfg.validate()
     result = with_bar("tosses", trials, lambda a: run(cfg, a, workers, out))
     report(result, as_json, f"tosses ({trials} trials)")
@@ -691,6 +695,7 @@ def bench_run(
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
     out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
     placement: list[str] = typer.Option(["toss", "place"], help="toss and/or place."),
+    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
     minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
@@ -716,7 +721,7 @@ def bench_run(
     cfg = RunConfig(
         minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
         masks=masks, picker=picker, schedule=schedule, item_velocity=item_velocity,
-        layout_file=None if config is None else str(config),
+        layout_file=None if config is None else str(config), throw=throw,
     )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()

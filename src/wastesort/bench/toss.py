@@ -19,6 +19,8 @@ import numpy as np
 
 from wastesort.errors import ConfigError
 from wastesort.grasp.hand import robotiq_2f85
+from wastesort.stations.arc_throw import arc_toss, arcs_for
+from wastesort.stations.conveyor_run import THROWS
 from wastesort.stations.pick import pick
 from wastesort.stations.throw import bin_target, toss, toss_limits, tosses_for
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability
@@ -34,8 +36,11 @@ class TossBench:
     seed: int = 5000
     residual: bool = True  # correct each kind's speed by the shipped table
     grip_n: float = 15.0  # a throw needs a firmer grip than GarbageNet's 3 N lift
+    throw: str = "line"  # line: seed 001's move_L; arc: let go at the end of one joint move
 
     def validate(self) -> None:
+        if self.throw not in THROWS:
+            raise ConfigError("throw", f"unknown {self.throw!r}; known: {', '.join(THROWS)}")
         if self.trials < 1:
             raise ConfigError("trials", f"must be >= 1, got {self.trials}")
         if not self.grip_n > 0:
@@ -58,15 +63,18 @@ def trial(cfg: TossBench, index: int, residual: TossResidual) -> dict:
     site = sc.bins[index % 3]  # round the three sorting bins: every kind is thrown at each
     target = bin_target(st, site)
     limits = toss_limits(st)
-    plans = tosses_for(st, target, residual.ratio(kind))
-    out, plan = toss(st, s.item, plans, float(target.p_W[2]), limits=limits)
+    flies, rim_z = residual.ratio(kind), float(target.p_W[2])
+    if cfg.throw == "arc":
+        out, plan = arc_toss(st, s.item, arcs_for(st, target, flies), rim_z, limits)
+    else:
+        out, plan = toss(st, s.item, tosses_for(st, target, flies), rim_z, limits=limits)
     if plan is None:
         return row | {"reason": out.reason}
     if not out.held_at_open:  # lost on the way to the release: a drop, not a toss that missed
         return row | {"reason": "dropped before the release", "dropped": True}
     row |= {"thrown": True, "bin": site.name, "landed_in": out.bin, "correct": out.bin == site.name,
             "theta_deg": round(float(np.degrees(plan.theta)), 2), "speed": round(plan.speed, 4),
-            "hit_probability": plan.hit_probability}  # fmt: skip
+            "hit_probability": plan.hit_probability, "arm_s": round(out.arm_s, 3)}  # fmt: skip
     if out.v_release_W is not None:
         v_rel = out.v_release_W
         row["release_speed"] = round(float(np.linalg.norm(v_rel)), 4)
@@ -136,12 +144,16 @@ def run(cfg: TossBench, progress=None, workers: int = 1, out: Path | None = None
         "trials": len(rows),
         "seed": cfg.seed,
         "residual": cfg.residual,
+        "throw": cfg.throw,
         "thrown": len(thrown),
         "dropped": sum(bool(r.get("dropped")) for r in rows),
         "toss_accuracy": round(ok / len(thrown), 4) if thrown else None,
         "toss_accuracy_ci95": list(wilson95(ok, len(thrown))),
         "landing_error_m_median": round(float(np.median(errors)), 4) if errors else None,
         "landing_error_m_p95": round(float(np.percentile(errors, 95)), 4) if errors else None,
+        "arm_s_median": round(float(np.median([r["arm_s"] for r in thrown])), 3)
+        if thrown
+        else None,
         "theta_deg_median": round(float(np.median([r["theta_deg"] for r in thrown])), 1)
         if thrown
         else None,

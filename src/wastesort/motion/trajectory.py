@@ -115,12 +115,17 @@ def _ruckig_leg(
     otg, lim: JointLimits, q0, qd0, q1, qd1, min_duration: float | None = None
 ) -> tuple[ruckig.Trajectory | None, str]:
     """Time-optimal leg from (q0, qd0, 0) to (q1, qd1, 0), stretched to `min_duration` if it
-    would be shorter; None and a reason if it can't be had."""
+    would be shorter; with q1 None, to velocity qd1 wherever that is reached. None and a reason
+    if it can't be had."""
     inp = ruckig.InputParameter(lim.n)
     if min_duration is not None:
         inp.minimum_duration = float(min_duration)
     inp.current_position, inp.current_velocity = list(map(float, q0)), list(map(float, qd0))
-    inp.target_position, inp.target_velocity = list(map(float, q1)), list(map(float, qd1))
+    if q1 is None:
+        inp.control_interface = ruckig.ControlInterface.Velocity
+    else:
+        inp.target_position = list(map(float, q1))
+    inp.target_velocity = list(map(float, qd1))
     inp.max_velocity, inp.max_acceleration = list(lim.v_max), list(lim.a_max)
     traj = ruckig.Trajectory(lim.n)
     # Ruckig's step 1 fails on rare inputs where its polynomial roots are degenerate (the iiwa's
@@ -182,6 +187,20 @@ def plan_joint_move(
     seg, reason = _ruckig_leg(
         ruckig.Ruckig(lim.n), lim, q_start, qd_start, q_goal, qd_goal, min_duration
     )
+    return PlanResult(True, "", JointTrajectory([seg])) if seg else _fail(reason)
+
+
+def plan_stop(q, qd, limits: JointLimits, speed_fraction: float = 1.0) -> PlanResult:
+    """The time-optimal jerk-limited stop from moving at qd through q (and at rest in
+    acceleration), wherever it comes to rest; refused where that overshoots a joint limit."""
+    reason = speed_fraction_reason(speed_fraction)
+    if reason:
+        return _fail(reason)
+    lim = limits.scaled(speed_fraction)
+    reason = lim.check(q, qd, "q", "qd")
+    if reason:
+        return _fail(reason)
+    seg, reason = _ruckig_leg(ruckig.Ruckig(lim.n), lim, q, qd, None, np.zeros(lim.n))
     return PlanResult(True, "", JointTrajectory([seg])) if seg else _fail(reason)
 
 

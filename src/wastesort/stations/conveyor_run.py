@@ -33,6 +33,7 @@ from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
+from .arc_throw import arc_toss, arcs_for
 from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
 from .pick import ToolMoves, follow, pick_moving, solve_in_branch
@@ -42,6 +43,7 @@ from .schedule import SCHEDULES, choose
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
+THROWS = ("line", "arc")  # seed 001's move_L toss, or the release at the end of a joint move
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("center", "gpd")
 ITEM_VELOCITIES = ("belt", "own")
@@ -78,6 +80,7 @@ class RunConfig:
     vlm: VlmSettings = field(default_factory=VlmSettings)
     # A TOML or YAML file of conveyor layout fields (bins, belt, camera, ...), as `render` takes.
     layout_file: str | None = None
+    throw: str = "line"  # how a toss lets go: THROWS
 
     def layout(self):
         """The station's layout: defaults, then `layout_file`, then the belt speed and feed
@@ -89,6 +92,7 @@ class RunConfig:
     def validate(self) -> None:
         for name, value, known in (
             ("placement", self.placement, PLACEMENTS),
+            ("throw", self.throw, THROWS),
             ("classifier", self.classifier, CLASSIFIERS),
             ("masks", self.masks, ("model", "truth")),
             ("picker", self.picker, PICKERS),
@@ -132,7 +136,7 @@ class ConveyorRun:
         self.targets = {name: bin_target(st, site) for name, site in self.sites.items()}
         self.tosses = (
             {name: tosses_for(st, t) for name, t in self.targets.items()}
-            if cfg.placement == "toss"
+            if cfg.placement == "toss" and cfg.throw == "line"
             else {}
         )
         # Tool down 0.3 m over the belt's near edge, upstream of the middle, arm clear of it.
@@ -359,11 +363,18 @@ class ConveyorRun:
                     speed_fraction=cfg.speed_fraction, nearest_within=cfg.toss_slack,
                 )  # fmt: skip
 
-            res, used = throw(
-                at_ratio(self.tosses[bin_name], target, self.limits, self.noise, ratio)
-            )
-            if used is None:  # a kind that flies short may need other lines: search once for it
-                res, used = throw(tosses_for(st, target, ratio))
+            if cfg.throw == "arc":
+                res, used = arc_toss(
+                    st, item, arcs_for(st, target, ratio, cfg.speed_fraction), rim_z,
+                    self.limits, watch_s=0.0, speed_fraction=cfg.speed_fraction,
+                    nearest_within=cfg.toss_slack,
+                )  # fmt: skip
+            else:
+                res, used = throw(
+                    at_ratio(self.tosses[bin_name], target, self.limits, self.noise, ratio)
+                )
+            if used is None and cfg.throw == "line":  # a kind that flies short may need other
+                res, used = throw(tosses_for(st, target, ratio))  # lines: search once for it
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":

@@ -31,6 +31,7 @@ class TossOutcome:
     v_release_W: np.ndarray | None = None  # and its velocity
     p_land_W: np.ndarray | None = None  # where it came down through the target's height
     bin: str | None = None  # the bin it rests in, None if none
+    arm_s: float = np.nan  # from the throw's first move until the arm is at rest again
 
 
 @dataclass(frozen=True)
@@ -198,8 +199,7 @@ def toss(
     the arm can follow, the one whose start the arm reaches soonest from where it is: the toss
     starts from where the grasp ended, not from a fixed pose. With `watch_s` = 0 it returns as
     the line ends, the item still in the air."""
-    drive, sc = station.drive, station.scene
-    d = sc.data
+    drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     reason, chosen, best_p = "no toss planned", None, None
     for plan in plans:
@@ -221,20 +221,33 @@ def toss(
     if chosen is None:
         return TossOutcome(False, reason), None
     move, (start, line, t_open), plan = chosen
+    t_began = d.time
     follow(station, move, settle_s=0.05)
     drive.servo.follow(line, d.time)
+    return let_go(station, item, t_open, line.duration, rim_z, watch_s, t_began), plan
+
+
+def let_go(
+    station, item: int, t_open: float, t_run: float, rim_z: float, watch_s: float, t_began: float
+) -> TossOutcome:
+    """With the arm on a throw that runs `t_run` from now: the open command `t_open` from now,
+    then watch the item leave the pads, come down through `rim_z` and come to rest (for
+    `watch_s` after the throw ends). `t_began`: when the throw's first move began."""
+    sc, gripper = station.scene, station.drive.gripper
+    d = sc.data
+    arm_s = d.time - t_began + t_run
     steps = lambda s: range(round(s / sc.model.opt.timestep))  # noqa: E731
     body = sc.item_body[item]
     for _ in steps(t_open):
         station.step()
-    held_at_open = touches_pads(drive.gripper, d, body)  # else it slipped out on the way
-    drive.gripper.open(d)
+    held_at_open = touches_pads(gripper, d, body)  # else it slipped out on the way
+    gripper.open(d)
     t0, released = d.time, None
     p_prev, p_land = sc.p_W(item), None
-    for _ in steps(line.duration - t_open + watch_s):
+    for _ in steps(t_run - t_open + watch_s):
         station.step()
         p = sc.p_W(item)
-        if released is None and not touches_pads(drive.gripper, d, body):
+        if released is None and not touches_pads(gripper, d, body):
             released = (d.time - t0, p.copy(), _linear_velocity(sc.model, d, body))
         if p_land is None and released and p_prev[2] >= rim_z > p[2]:
             f = (p_prev[2] - rim_z) / (p_prev[2] - p[2])
@@ -243,7 +256,7 @@ def toss(
     rest = sc.p_W(item)
     in_bin = next((b.name for b in sc.bins if b.contains(sc.model, d, rest)), None)
     t_rel, p_rel, v_rel = released or (np.nan, None, None)
-    return TossOutcome(True, "", held_at_open, t_rel, p_rel, v_rel, p_land, in_bin), plan
+    return TossOutcome(True, "", held_at_open, t_rel, p_rel, v_rel, p_land, in_bin, arm_s)
 
 
 def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_ready=None):

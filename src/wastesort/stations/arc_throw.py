@@ -1,0 +1,227 @@
+"""The arc throw: the item let go at speed at the end of one joint move from where the grasp
+ended, the base's turn, shoulder and elbow carrying it, instead of from a move_L line that the
+arm first stops at the start of (seed 001's toss, `throw.py`).
+
+One time-optimal ruckig move runs to a release state (q_R, q̇_R): the tool pointing down at
+p_R, its TCP moving at the velocity ballistics asks for and turning about the vertical only,
+
+    J_v(q_R) q̇_R = v_R,    J_ω,xy(q_R) q̇_R = 0,
+
+q̇_R the least-norm solution within the joint speed limits. The open command goes out the
+gripper's delay before the arm reaches the release state; the arm keeps q̇_R for a margin (a
+late release leaves at the same velocity) and then brakes. The throw is what `TossingBot` and
+commercial sorters do: the release is on the way, not at the end of a second move.
+
+Release points are searched once per bin (and flight ratio) over a grid of bearings, radii and
+heights around the base, each with the elevations θ ballistics allows; a point is kept where
+the arm can reach it pointing down and reach the release speed within its joint limits from the
+ready pose. They are ranked by the chance of a hit under the release noise, then by the time to
+the release, the stop, and back to the ready pose; the run takes, of those about as likely as the
+best, the one reached soonest from where the grasp ended.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from wastesort.motion.cartesian import tcp_jacobian
+from wastesort.motion.trajectory import JointTrajectory, QuinticSegment, plan_joint_move, plan_stop
+from wastesort.toss.ballistics import ReleaseNoise, hit_probability, release_velocity
+from wastesort.toss.release import BinTarget, TossLimits
+
+from .pick import SPEED_FRACTION, solve_in_branch
+from .throw import TossOutcome, base_turned, let_go, toss_limits, toss_rotations
+
+SPEED_MARGIN = 0.9  # of the joint speed limits at search: the run's own heading may need more
+
+
+@dataclass(frozen=True)
+class ArcGrid:
+    """Release points around the base (bearing in W, radius, height above the belt) and the
+    elevations tried at each."""
+
+    bearing_deg: tuple[float, ...] = tuple(float(b) for b in range(-180, 180, 10))
+    radius_m: tuple[float, ...] = (0.4, 0.5, 0.6)
+    above_belt_m: tuple[float, ...] = (0.17, 0.3, 0.45)
+    theta_deg: tuple[float, ...] = tuple(float(t) for t in range(-10, 61, 5))
+
+
+@dataclass(frozen=True)
+class ArcPlan:
+    """Where and how fast the item is let go: at p_release_W, with the velocity of the drag-free
+    flight to the bin, thrown 1/flight_ratio faster for an item that flies short."""
+
+    theta: float
+    p_release_W: np.ndarray
+    v_flight_W: np.ndarray
+    hit_probability: float
+    flight_ratio: float = 1.0
+
+    @property
+    def v_release_W(self) -> np.ndarray:
+        """The TCP's velocity at the release: what the arm is asked for."""
+        return self.v_flight_W / self.flight_ratio
+
+    @property
+    def speed(self) -> float:
+        return float(np.linalg.norm(self.v_release_W))
+
+    @property
+    def u_W(self) -> np.ndarray:
+        return self.v_release_W / self.speed
+
+
+def release_rates(ik, q: np.ndarray, v_W: np.ndarray) -> np.ndarray:
+    """q̇ that moves the TCP at v_W and turns it about the vertical only, least norm."""
+    J = tcp_jacobian(ik, q)[:5]  # linear, then the angular x and y rows
+    return np.linalg.lstsq(J, np.r_[v_W, 0.0, 0.0], rcond=None)[0]
+
+
+def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarray):
+    """(q_R, q̇_R) for `plan` from q0, the tool's heading nearest the one the base's turn brings
+    it to, within the speed limits `v_max`; or why not."""
+    X_now = drive.ik.fk(q0)
+    R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_release_W)
+    reason = "release point unreachable"
+    for R in toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0)):
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = R, plan.p_release_W
+        ik = solve_in_branch(drive, X, q0, q_ready)
+        if ik is None:
+            continue
+        qd = release_rates(drive.ik, ik.q, plan.v_release_W)
+        if np.all(np.abs(qd) <= v_max):
+            return ik.q, qd
+        reason = "release speed beyond the joint speed limits"
+    return reason
+
+
+def arc_trajectory(drive, q0, q_R, qd_R, limits: TossLimits, speed_fraction: float):
+    """(the joint trajectory: to the release state, on at q̇_R for the margin, the stop; the time
+    of the release state), or why there is none."""
+    out = plan_joint_move(q0, q_R, drive.servo.limits, speed_fraction, qd_goal=qd_R)
+    if not out.ok:
+        return out.reason
+    T = limits.margin_s
+    q_on = q_R + qd_R * T
+    stop = plan_stop(q_on, qd_R, drive.servo.limits, speed_fraction)
+    if not stop.ok:
+        return stop.reason
+    cruise = QuinticSegment(q_R, q_on, T, qd_R, qd_R)  # constant q̇: every coefficient past a1 is 0
+    legs = [*out.trajectory.segments, cruise, *stop.trajectory.segments]
+    return JointTrajectory(legs), out.trajectory.duration
+
+
+def plan_bin_arcs(
+    station,
+    target: BinTarget,
+    limits: TossLimits,
+    noise: ReleaseNoise,
+    grid: ArcGrid = ArcGrid(),
+    keep: int = 8,
+    speed_fraction: float = SPEED_FRACTION,
+) -> list[ArcPlan]:
+    """The `keep` best release states for `target` over the grid (see the module's text), the
+    arm at `speed_fraction` of its limits. They hold for an item that flies short, thrown faster
+    (`ArcPlan.flight_ratio`), as far as the search's speed margin goes."""
+    drive = station.drive
+    q_ready = np.asarray(station.layout.arm_ready, float)
+    v_max = SPEED_MARGIN * np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
+    X_ready = drive.ik.fk(q_ready)
+    ranked = []
+    for b in np.radians(grid.bearing_deg):
+        for r in grid.radius_m:
+            for dz in grid.above_belt_m:
+                p_R = np.array([r * np.cos(b), r * np.sin(b), station.belt.top_z + dz])
+                X = np.eye(4)
+                X[:3, :3], X[:3, 3] = base_turned(X_ready[:3, :3], X_ready[:3, 3], p_R), p_R
+                ik = solve_in_branch(drive, X, q_ready, q_ready)
+                if ik is None:
+                    continue
+                for theta in np.radians(grid.theta_deg):
+                    v_fly = release_velocity(p_R, target.p_W, theta)
+                    if v_fly is None:
+                        continue
+                    qd = release_rates(drive.ik, ik.q, v_fly)
+                    if np.any(np.abs(qd) > v_max):
+                        continue
+                    t = _round_trip_s(drive, q_ready, ik.q, qd, limits, speed_fraction)
+                    if t is None:
+                        continue
+                    p_hit = hit_probability(
+                        p_R, v_fly, target.p_W, target.yaw, target.half_opening, noise
+                    )
+                    ranked.append(((-round(p_hit, 3), t), ArcPlan(float(theta), p_R, v_fly, p_hit)))
+    ranked.sort(key=lambda x: x[0])
+    return [plan for _, plan in ranked[:keep]]
+
+
+def _round_trip_s(drive, q_ready, q_R, qd_R, limits: TossLimits, speed_fraction: float):
+    """Seconds from the ready pose to the release, through the stop, and back; None if some leg
+    cannot be had."""
+    arc = arc_trajectory(drive, q_ready, q_R, qd_R, limits, speed_fraction)
+    if isinstance(arc, str):
+        return None
+    trajectory, _ = arc
+    q_stop = trajectory.at(trajectory.duration)[0]
+    back = plan_joint_move(q_stop, q_ready, drive.servo.limits, speed_fraction)
+    return trajectory.duration + back.trajectory.duration if back.ok else None
+
+
+_BOOK: dict[tuple, list[ArcPlan]] = {}  # per process: arcs found for each bin and fraction
+
+
+def arcs_for(
+    station, target: BinTarget, flight_ratio: float = 1.0, speed_fraction: float = SPEED_FRACTION
+) -> list[ArcPlan]:
+    """The bin's arc throws for items flying at `flight_ratio` of the commanded speed, the arm at
+    `speed_fraction`; searched once per process for each bin and fraction."""
+    key = (station.layout.belt_top_z, *np.round(target.p_W, 4), speed_fraction)
+    if key not in _BOOK:
+        _BOOK[key] = plan_bin_arcs(
+            station, target, toss_limits(station), ReleaseNoise(), speed_fraction=speed_fraction
+        )
+    return [replace(p, flight_ratio=flight_ratio) for p in _BOOK[key]]
+
+
+def arc_toss(
+    station,
+    item: int,
+    plans: list[ArcPlan],
+    rim_z: float,
+    limits: TossLimits = TossLimits(),
+    watch_s: float = 2.0,
+    speed_fraction: float = SPEED_FRACTION,
+    nearest_within: float | None = None,
+) -> tuple[TossOutcome, ArcPlan | None]:
+    """Run the first of `plans` the arm can reach from where it is, with `item` in the hand, as
+    `throw.toss` runs a line: of the plans about as likely as the best (`nearest_within`), the
+    one whose release state comes soonest."""
+    drive, d = station.drive, station.scene.data
+    q0 = drive.state.q(d)
+    v_max = np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
+    reason, chosen, best_p = "no arc throw planned", None, None
+    for plan in plans:
+        if best_p is not None and (
+            nearest_within is None or plan.hit_probability < best_p - nearest_within
+        ):
+            break
+        state = release_state(drive, plan, q0, station.layout.arm_ready, v_max)
+        if isinstance(state, str):
+            reason = state
+            continue
+        arc = arc_trajectory(drive, q0, *state, limits, speed_fraction)
+        if isinstance(arc, str):
+            reason = arc
+            continue
+        best_p = plan.hit_probability if best_p is None else best_p
+        if chosen is None or arc[1] < chosen[0][1]:
+            chosen = (arc, plan)
+    if chosen is None:
+        return TossOutcome(False, reason), None
+    (trajectory, t_release), plan = chosen
+    drive.servo.follow(trajectory, d.time)
+    t_open = max(t_release - limits.open_delay_s, 0.0)
+    return let_go(station, item, t_open, trajectory.duration, rim_z, watch_s, d.time), plan
