@@ -169,7 +169,12 @@ def test_a_real_arc_throw_lands_in_its_bin(tmp_path):
 def test_arc_release_states_move_the_tool_as_ballistics_asks():
     from wastesort import stations
     from wastesort.motion.cartesian import tcp_jacobian
-    from wastesort.stations.arc_throw import arc_trajectory, plan_bin_arcs, release_state
+    from wastesort.stations.arc_throw import (
+        ArcGrid,
+        arc_trajectory,
+        plan_bin_arcs,
+        release_state,
+    )
     from wastesort.stations.pick import SPEED_FRACTION
     from wastesort.stations.throw import bin_target, toss_limits
     from wastesort.world.config_file import station_layout
@@ -188,6 +193,7 @@ def test_arc_release_states_move_the_tool_as_ballistics_asks():
         J = tcp_jacobian(st.drive.ik, q_R)
         np.testing.assert_allclose(J[:3] @ qd_R, plan.v_release_W, atol=1e-6)
         np.testing.assert_allclose(J[3:5] @ qd_R, 0.0, atol=1e-6)  # no pitch or roll: tool down
+        assert plan.speed <= ArcGrid().max_speed
         np.testing.assert_allclose(st.drive.ik.fk(q_R)[:3, 3], plan.p_release_W, atol=2e-3)
         trajectory, t_release = arc_trajectory(st.drive, q0, q_R, qd_R, limits, SPEED_FRACTION)
         q, qd = trajectory.at(t_release)[:2]

@@ -7,17 +7,16 @@ p_R, its TCP moving at the velocity ballistics asks for and turning about the ve
 
     J_v(q_R) q̇_R = v_R,    J_ω,xy(q_R) q̇_R = 0,
 
-q̇_R the least-norm solution within the joint speed limits. The open command goes out the
-gripper's delay before the arm reaches the release state; the arm keeps q̇_R for a margin (a
-late release leaves at the same velocity) and then brakes. The throw is what `TossingBot` and
-commercial sorters do: the release is on the way, not at the end of a second move.
+q̇_R the least-norm solution within the joint speed limits. The open command goes out as the
+arm reaches the release state; the arm keeps q̇_R for a margin and then brakes. The release is
+on the way, not at the end of a second move.
 
-Release points are searched once per bin (and flight ratio) over a grid of bearings, radii and
-heights around the base, each with the elevations θ ballistics allows; a point is kept where
-the arm can reach it pointing down and reach the release speed within its joint limits from the
-ready pose. They are ranked by the chance of a hit under the release noise, then by the time to
-the release, the stop, and back to the ready pose; the run takes, of those about as likely as the
-best, the one reached soonest from where the grasp ended.
+Release points are searched once per bin over a grid of bearings, radii and heights around the
+base, each with the elevations θ ballistics allows; a point is kept where the arm can reach it
+pointing down and reach the release speed within its joint limits from the ready pose. They are
+ranked by the chance of a hit under the release noise, then by the time to the release, the
+stop, and back to the ready pose; the run takes, of those about as likely as the best, the one
+reached soonest from where the grasp ended.
 """
 
 from __future__ import annotations
@@ -46,6 +45,9 @@ class ArcGrid:
     radius_m: tuple[float, ...] = (0.4, 0.5, 0.6)
     above_belt_m: tuple[float, ...] = (0.17, 0.3, 0.45)
     theta_deg: tuple[float, ...] = tuple(float(t) for t in range(-10, 61, 5))
+    # Faster, items fly off the drag-free arc by more than the residual corrects: an aerosol
+    # can thrown at 2.2 m/s came down 0.39 m wide of the metal bin, in the plastic one.
+    max_speed: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ class ArcPlan:
 
 
 def release_rates(ik, q: np.ndarray, v_W: np.ndarray) -> np.ndarray:
-    """q̇ that moves the TCP at v_W and turns it about the vertical only, least norm."""
+    """q̇ that moves the TCP at v_W and turns it about the vertical only; least norm."""
     J = tcp_jacobian(ik, q)[:5]  # linear, then the angular x and y rows
     return np.linalg.lstsq(J, np.r_[v_W, 0.0, 0.0], rcond=None)[0]
 
@@ -104,13 +106,14 @@ def arc_trajectory(drive, q0, q_R, qd_R, limits: TossLimits, speed_fraction: flo
     out = plan_joint_move(q0, q_R, drive.servo.limits, speed_fraction, qd_goal=qd_R)
     if not out.ok:
         return out.reason
-    T = limits.margin_s
-    q_on = q_R + qd_R * T
+    q_on = q_R + qd_R * limits.margin_s
     stop = plan_stop(q_on, qd_R, drive.servo.limits, speed_fraction)
     if not stop.ok:
         return stop.reason
-    cruise = QuinticSegment(q_R, q_on, T, qd_R, qd_R)  # constant q̇: every coefficient past a1 is 0
-    legs = [*out.trajectory.segments, cruise, *stop.trajectory.segments]
+    on = QuinticSegment(
+        q_R, q_on, limits.margin_s, qd_R, qd_R
+    )  # constant q̇: no coefficient past a1
+    legs = [*out.trajectory.segments, on, *stop.trajectory.segments]
     return JointTrajectory(legs), out.trajectory.duration
 
 
@@ -142,7 +145,7 @@ def plan_bin_arcs(
                     continue
                 for theta in np.radians(grid.theta_deg):
                     v_fly = release_velocity(p_R, target.p_W, theta)
-                    if v_fly is None:
+                    if v_fly is None or np.linalg.norm(v_fly) > grid.max_speed:
                         continue
                     qd = release_rates(drive.ik, ik.q, v_fly)
                     if np.any(np.abs(qd) > v_max):
@@ -223,5 +226,9 @@ def arc_toss(
         return TossOutcome(False, reason), None
     (trajectory, t_release), plan = chosen
     drive.servo.follow(trajectory, d.time)
-    t_open = max(t_release - limits.open_delay_s, 0.0)
+    # Opened at the release state, not the gripper's delay before it as on the line: an item
+    # leaves at the velocity the TCP had as the pads began to part (their grip fades over the
+    # 8 ms they take), and on the arc that velocity turns. Opened 12 ms early, items flew 3° off
+    # heading, 1° per rad/s of the path's turn rate, both ways round (12 throws of 8 kinds).
+    t_open = t_release
     return let_go(station, item, t_open, trajectory.duration, rim_z, watch_s, d.time), plan
