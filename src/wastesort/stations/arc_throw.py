@@ -229,6 +229,6 @@ def arc_toss(
     # Opened at the release state, not the gripper's delay before it as on the line: an item
     # leaves at the velocity the TCP had as the pads began to part (their grip fades over the
     # 8 ms they take), and on the arc that velocity turns. Opened 12 ms early, items flew 3° off
-    # heading, 1° per rad/s of the path's turn rate, both ways round (12 throws of 8 kinds).
+    # heading, about 1° per rad/s of the base's turn, both ways round (11 throws of 4 kinds).
     t_open = t_release
     return let_go(station, item, t_open, trajectory.duration, rim_z, watch_s, d.time), plan
