@@ -38,7 +38,12 @@ def pad_in_hidden(X_WG: np.ndarray, hidden_W: np.ndarray, hand: HandGeometry) ->
 
 
 def clear_first(
-    order: np.ndarray, X_WG: list, hidden_W: np.ndarray, hand: HandGeometry, keep: int, look: int
+    order: np.ndarray,
+    X_WG: np.ndarray,
+    hidden_W: np.ndarray,
+    hand: HandGeometry,
+    keep: int,
+    look: int,
 ) -> list[int]:
     """The best `keep` of the ranking `order` (indices into `X_WG`), hands with a pad in hidden
     space after the rest; only the first `look` are checked, to bound the cost."""

@@ -151,17 +151,19 @@ def plan_toss_line(
     return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
 
 
-def tcp_jacobian(ik: ArmIK, q: np.ndarray) -> np.ndarray:
-    """6 × n Jacobian of the TCP in W, translational rows over angular ones, by central
-    differences of forward kinematics."""
+def tcp_jacobian(ik: ArmIK, q: np.ndarray, angular: bool = True) -> np.ndarray:
+    """Jacobian of the TCP in W by central differences of forward kinematics: 3 × n
+    translational rows, over 3 angular ones if `angular` (a move_L's knots need only the first)."""
     eps = 1e-6
-    J = np.zeros((6, len(q)))
+    J = np.zeros((6 if angular else 3, len(q)))
     for i in range(len(q)):
         dq = np.zeros(len(q))
         dq[i] = eps
         X_plus, X_minus = ik.fk(q + dq), ik.fk(q - dq)
         J[:3, i] = (X_plus[:3, 3] - X_minus[:3, 3]) / (2 * eps)
-        J[3:, i] = Rotation.from_matrix(X_plus[:3, :3] @ X_minus[:3, :3].T).as_rotvec() / (2 * eps)
+        if angular:
+            w = Rotation.from_matrix(X_plus[:3, :3] @ X_minus[:3, :3].T).as_rotvec()
+            J[3:, i] = w / (2 * eps)
     return J
 
 
@@ -181,7 +183,7 @@ def line_in_joint_space(
             return PlanResult(False, f"move_L: at t={t:.2f} s {r.reason}", None)
         q = r.q
         knots_q.append(q)
-        knots_qd.append(np.linalg.pinv(tcp_jacobian(ik, q)[:3], rcond=1e-3) @ v_W)
+        knots_qd.append(np.linalg.pinv(tcp_jacobian(ik, q, angular=False), rcond=1e-3) @ v_W)
     segments = [
         QuinticSegment(
             knots_q[k], knots_q[k + 1], times[k + 1] - times[k], knots_qd[k], knots_qd[k + 1]

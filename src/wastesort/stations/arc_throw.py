@@ -31,7 +31,15 @@ from wastesort.toss.ballistics import ReleaseNoise, hit_probability, release_vel
 from wastesort.toss.release import BinTarget, TossLimits
 
 from .pick import SPEED_FRACTION, solve_in_branch
-from .throw import TossOutcome, base_turned, let_go, toss_limits, toss_rotations
+from .throw import (
+    TossOutcome,
+    base_turned,
+    let_go,
+    soonest_likely,
+    tool_pose,
+    toss_limits,
+    toss_rotations,
+)
 
 SPEED_MARGIN = 0.9  # of the joint speed limits at search: the run's own heading may need more
 
@@ -88,9 +96,7 @@ def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarr
     R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_release_W)
     reason = "release point unreachable"
     for R in toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0)):
-        X = np.eye(4)
-        X[:3, :3], X[:3, 3] = R, plan.p_release_W
-        ik = solve_in_branch(drive, X, q0, q_ready)
+        ik = solve_in_branch(drive, tool_pose(plan.p_release_W, R), q0, q_ready)
         if ik is None:
             continue
         qd = release_rates(drive.ik, ik.q, plan.v_release_W)
@@ -110,9 +116,8 @@ def arc_trajectory(drive, q0, q_R, qd_R, limits: TossLimits, speed_fraction: flo
     stop = plan_stop(q_on, qd_R, drive.servo.limits, speed_fraction)
     if not stop.ok:
         return stop.reason
-    on = QuinticSegment(
-        q_R, q_on, limits.margin_s, qd_R, qd_R
-    )  # constant q̇: no coefficient past a1
+    # Constant q̇: every coefficient past a1 is zero.
+    on = QuinticSegment(q_R, q_on, limits.margin_s, qd_R, qd_R)
     legs = [*out.trajectory.segments, on, *stop.trajectory.segments]
     return JointTrajectory(legs), out.trajectory.duration
 
@@ -138,9 +143,8 @@ def plan_bin_arcs(
         for r in grid.radius_m:
             for dz in grid.above_belt_m:
                 p_R = np.array([r * np.cos(b), r * np.sin(b), station.belt.top_z + dz])
-                X = np.eye(4)
-                X[:3, :3], X[:3, 3] = base_turned(X_ready[:3, :3], X_ready[:3, 3], p_R), p_R
-                ik = solve_in_branch(drive, X, q_ready, q_ready)
+                R = base_turned(X_ready[:3, :3], X_ready[:3, 3], p_R)
+                ik = solve_in_branch(drive, tool_pose(p_R, R), q_ready, q_ready)
                 if ik is None:
                     continue
                 for theta in np.radians(grid.theta_deg):
@@ -205,26 +209,18 @@ def arc_toss(
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     v_max = np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
-    reason, chosen, best_p = "no arc throw planned", None, None
-    for plan in plans:
-        if best_p is not None and (
-            nearest_within is None or plan.hit_probability < best_p - nearest_within
-        ):
-            break
+
+    def attempt(plan):
         state = release_state(drive, plan, q0, station.layout.arm_ready, v_max)
         if isinstance(state, str):
-            reason = state
-            continue
+            return state
         arc = arc_trajectory(drive, q0, *state, limits, speed_fraction)
-        if isinstance(arc, str):
-            reason = arc
-            continue
-        best_p = plan.hit_probability if best_p is None else best_p
-        if chosen is None or arc[1] < chosen[0][1]:
-            chosen = (arc, plan)
-    if chosen is None:
-        return TossOutcome(False, reason), None
-    (trajectory, t_release), plan = chosen
+        return arc if isinstance(arc, str) else (arc[1], arc)
+
+    plan, got = soonest_likely(plans, nearest_within, attempt, "no arc throw planned")
+    if plan is None:
+        return TossOutcome(False, got), None
+    trajectory, t_release = got
     drive.servo.follow(trajectory, d.time)
     # Opened at the release state, not the gripper's delay before it as on the line: an item
     # leaves at the velocity the TCP had as the pads began to part (their grip fades over the

@@ -373,8 +373,8 @@ class ConveyorRun:
                 res, used = throw(
                     at_ratio(self.tosses[bin_name], target, self.limits, self.noise, ratio)
                 )
-            if used is None and cfg.throw == "line":  # a kind that flies short may need other
-                res, used = throw(tosses_for(st, target, ratio))  # lines: search once for it
+                if used is None:  # a kind that flies short may need other lines: search once
+                    res, used = throw(tosses_for(st, target, ratio))
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":

@@ -176,7 +176,7 @@ def toss_rotations(u_W: np.ndarray, R_now: np.ndarray, closing_in_tcp) -> list[n
     return sorted(out, key=lambda R: -np.trace(R_now.T @ R))
 
 
-def _pose(p_W: np.ndarray, R_W: np.ndarray) -> np.ndarray:
+def tool_pose(p_W: np.ndarray, R_W: np.ndarray) -> np.ndarray:
     X = np.eye(4)
     X[:3, :3], X[:3, 3] = R_W, p_W
     return X
@@ -201,30 +201,43 @@ def toss(
     the line ends, the item still in the air."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
-    reason, chosen, best_p = "no toss planned", None, None
+
+    def attempt(plan):
+        swing = _swing(drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
+        if isinstance(swing, str):
+            return swing
+        move = plan_joint_move(q0, swing[0], drive.servo.limits, speed_fraction)
+        return (move.trajectory.duration, (move, swing)) if move.ok else move.reason
+
+    plan, got = soonest_likely(plans, nearest_within, attempt, "no toss planned")
+    if plan is None:
+        return TossOutcome(False, got), None
+    move, (start, line, t_open) = got
+    t_began = d.time
+    follow(station, move, settle_s=0.05)
+    drive.servo.follow(line, d.time)
+    return let_go(station, item, t_open, line.duration, rim_z, watch_s, t_began), plan
+
+
+def soonest_likely(plans: list, nearest_within: float | None, attempt, none_reason: str):
+    """Of `plans` (likeliest hit first), the one `attempt` can run soonest among those whose
+    chance of a hit is within `nearest_within` of the first it can run (that one alone with
+    None): (plan, what `attempt` gave for it). `attempt(plan)` gives (seconds until the throw
+    lets go or starts, anything) or why not; (None, the last reason) if no plan runs."""
+    reason, chosen, best_p = none_reason, None, None
     for plan in plans:
         if best_p is not None and (
             nearest_within is None or plan.hit_probability < best_p - nearest_within
         ):
             break
-        swing = _swing(drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
-        if isinstance(swing, str):
-            reason = swing
-            continue
-        move = plan_joint_move(q0, swing[0], drive.servo.limits, speed_fraction)
-        if not move.ok:
-            reason = move.reason
+        got = attempt(plan)
+        if isinstance(got, str):
+            reason = got
             continue
         best_p = plan.hit_probability if best_p is None else best_p
-        if chosen is None or move.trajectory.duration < chosen[0].trajectory.duration:
-            chosen = (move, swing, plan)
-    if chosen is None:
-        return TossOutcome(False, reason), None
-    move, (start, line, t_open), plan = chosen
-    t_began = d.time
-    follow(station, move, settle_s=0.05)
-    drive.servo.follow(line, d.time)
-    return let_go(station, item, t_open, line.duration, rim_z, watch_s, t_began), plan
+        if chosen is None or got[0] < chosen[0]:
+            chosen = (got[0], plan, got[1])
+    return (None, reason) if chosen is None else chosen[1:]
 
 
 def let_go(
@@ -273,7 +286,7 @@ def _swing(drive, plan: TossPlan, q0, closing_in_tcp, limits: TossLimits, q_read
 
 
 def _swing_at(drive, plan: TossPlan, R: np.ndarray, q0, limits: TossLimits, q_ready):
-    ik = solve_in_branch(drive, _pose(plan.p_start_W, R), q0, q_ready)
+    ik = solve_in_branch(drive, tool_pose(plan.p_start_W, R), q0, q_ready)
     if ik is None:
         return "toss start unreachable"
     # The tool turns with the base about the vertical: holding its heading in W instead would
