@@ -9,18 +9,50 @@ from wastesort.dataset.generate import SENSOR_CAMERAS
 from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import plan
+from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.classify import DetectorClassifier
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.sense.snapshot import capture_all
 from wastesort.stations.calibration import support_plane
 from wastesort.stations.pick import pick_moving, same_branch, solve_in_branch
+from wastesort.stations.stage import start_state
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
 
 @pytest.mark.parametrize("seed", [0, 5])
 def test_an_item_on_the_moving_belt_is_picked_where_it_has_got_to(seed):
+    st, item, grasp, t_seen, v = _item_seen_on_the_belt(seed)
+    sc = st.scene
+    p_seen = sc.p_W(item)
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v)
+    assert out.reached and out.held_body == sc.item_body[item], out.reason
+    # It was carried on a good way between being seen and being held: the arm followed it.
+    assert sc.p_W(item)[0] - p_seen[0] > 0.3
+
+
+def test_a_pick_takes_over_an_arm_still_moving_from_its_last_move():
+    # As after an arc throw: the arm brakes under its last plan when the pick begins.
+    st, item, grasp, t_seen, v = _item_seen_on_the_belt(0)
+    drive, d = st.drive, st.scene.data
+    q = drive.state.q(d)
+    away = plan_joint_move(q, q + [-1.2, 0.3, -0.3, 0.0, 0.0, 0.5], drive.servo.limits)
+    drive.servo.follow(away.trajectory, d.time)
+    st.run(0.35)
+    q_now, qd_now, _ = start_state(drive, d)
+    assert np.abs(qd_now).max() > 1.0
+    targets = []
+    st.watchers.append(lambda: targets.append(drive.servo.target(d.time)[1].copy()))
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v, speed_fraction=1.0)
+    assert out.reached and out.held_body == st.scene.item_body[item], out.reason
+    # One step after the pick took over, the commanded joint speeds have changed by no more than
+    # the acceleration limit allows in a step: no jump. Planned from rest, they would drop to 0.
+    step = np.abs(targets[0] - qd_now).max()
+    assert step <= max(drive.servo.limits.a_max) * st.scene.model.opt.timestep * 1.01
+
+
+def _item_seen_on_the_belt(seed):
     v = 0.2
     layout = station_layout("conveyor", belt_speed=v, feed_rate=0.0, items_on_belt=0, items=8)
     st = stations.build("conveyor", layout, 100 + seed)
@@ -37,11 +69,7 @@ def test_an_item_on_the_moving_belt_is_picked_where_it_has_got_to(seed):
     masks = GroundTruthMasks([it.kind for it in sc.items])
     seen = perceive(frames, masks, DetectorClassifier(), PerceptionSettings(support=support))
     grasp = plan("center", seen.objects[0].p_W, robotiq_2f85(), GraspConstraints(support=support))
-    p_seen = sc.p_W(item)
-    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v)
-    assert out.reached and out.held_body == sc.item_body[item], out.reason
-    # It was carried on a good way between being seen and being held: the arm followed it.
-    assert sc.p_W(item)[0] - p_seen[0] > 0.3
+    return st, item, grasp, t_seen, v
 
 
 def test_a_folded_arm_with_its_elbow_out_over_the_belt_is_not_taken_as_the_ready_branch():

@@ -201,3 +201,28 @@ def test_a_layout_file_places_the_runs_bins_and_cannot_set_the_belt_speed(tmp_pa
     f.write_text('[[bins]]\nbin = "paper"\nx = 9.0\ny = 0.0\n')
     with pytest.raises(ConfigError, match=r"bins\[0\]"):
         RunConfig(layout_file=str(f)).validate()
+
+
+def test_after_an_arc_throw_the_next_pick_takes_over_the_braking_arm():
+    # The arm is not brought to rest after the release: the look, its latency and the move to
+    # the next item start while it still brakes from the throw.
+    import numpy as np
+
+    from wastesort.stations.conveyor_run import ConveyorRun
+    from wastesort.stations.run_report import STATE_OF_EVENT
+
+    r = ConveyorRun(RunConfig(throw="arc", masks="truth", seed=3), None, None)
+    speed = {}
+    r.st.watchers.append(
+        lambda: speed.__setitem__(round(r.d.time, 3), np.abs(r.st.drive.state.qd(r.d)).max())
+    )
+    now = r.estimate_belt_speed()
+    while r.stats["released"] < 2 and r.d.time < r.t0 + 30.0:
+        now = r.step(now)
+    res = r.finish(0.0)
+    ev = [e for e in res.events if e["event"] in STATE_OF_EVENT and "landed_in" not in e]
+    after = [b for a, b in zip(ev, ev[1:]) if a["event"] == "released" and b["event"] == "reach"]
+    assert r.stats["released"] >= 2 and after
+    for e in after:
+        assert speed[round(e["t"], 3)] > 0.3  # rad/s: still braking as the next move begins
+    assert res.summary["landed_correct"] >= 1

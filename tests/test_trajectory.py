@@ -278,3 +278,23 @@ def test_stop_from_moving_comes_to_rest_within_the_limits_and_refuses_an_oversho
     near_limit = np.array(UR5E.q_max) - 1e-3
     res = plan_stop(near_limit, np.full(6, 3.0), UR5E)
     assert not res.ok and "overshoot" in res.reason, res.reason
+
+
+def test_a_move_that_takes_over_a_moving_arm_starts_in_its_state():
+    # Mid-way through a move the arm is moving and accelerating; a new move from there must
+    # ask for the same q, q̇ and q̈ at its start, or the servo's target jumps as it takes over.
+    first = plan_joint_move(np.zeros(6), np.full(6, 1.5), UR5E)
+    q, qd, qdd = first.trajectory.at(0.2)
+    assert np.abs(qdd).max() > 1.0 and np.abs(qd).max() > 0.3  # still speeding up
+    q_goal = np.full(6, -0.5)
+    res = plan_joint_move(q, q_goal, UR5E, qd_start=qd, qdd_start=qdd)
+    assert res.ok, res.reason
+    for got, want in zip(res.trajectory.at(0.0), (q, qd, qdd)):
+        np.testing.assert_allclose(got, want, atol=TOL)
+    q_end, qd_end = res.trajectory.at(res.trajectory.duration)[:2]
+    np.testing.assert_allclose(q_end, q_goal, atol=TOL)
+    np.testing.assert_allclose(qd_end, 0.0, atol=TOL)
+    _assert_within(res.trajectory, UR5E)
+    # Without the start acceleration the move would begin at q̈ = 0: a jump.
+    plain = plan_joint_move(q, q_goal, UR5E, qd_start=qd)
+    np.testing.assert_allclose(plain.trajectory.at(0.0)[2], 0.0, atol=TOL)

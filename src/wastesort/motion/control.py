@@ -165,6 +165,13 @@ class JointServo:
     def busy(self) -> bool:
         return self.trajectory is not None
 
+    def planned(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(q, q̇, q̈) the trajectory asks for at t, or None when it holds still: where a new
+        trajectory should start from, so that taking over a moving arm asks for no jump."""
+        if self.trajectory is None or t - self.t0 >= self.trajectory.duration:
+            return None
+        return self.trajectory.at(t - self.t0)
+
     def target(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.trajectory is None:
             z = np.zeros_like(self.q_hold)

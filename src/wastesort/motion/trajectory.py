@@ -112,15 +112,17 @@ class JointTrajectory:
 
 
 def _ruckig_leg(
-    otg, lim: JointLimits, q0, qd0, q1, qd1, min_duration: float | None = None
+    otg, lim: JointLimits, q0, qd0, q1, qd1, min_duration: float | None = None, qdd0=None
 ) -> tuple[ruckig.Trajectory | None, str]:
-    """Time-optimal leg from (q0, qd0, 0) to (q1, qd1, 0), stretched to `min_duration` if it
-    would be shorter; with q1 None, to velocity qd1 wherever that is reached. None and a reason
-    if it can't be had."""
+    """Time-optimal leg from (q0, qd0, qdd0 or 0) to (q1, qd1, 0), stretched to `min_duration`
+    if it would be shorter; with q1 None, to velocity qd1 wherever that is reached. None and a
+    reason if it can't be had."""
     inp = ruckig.InputParameter(lim.n)
     if min_duration is not None:
         inp.minimum_duration = float(min_duration)
     inp.current_position, inp.current_velocity = list(map(float, q0)), list(map(float, qd0))
+    if qdd0 is not None:
+        inp.current_acceleration = list(map(float, qdd0))
     if q1 is None:
         inp.control_interface = ruckig.ControlInterface.Velocity
     else:
@@ -166,12 +168,14 @@ def plan_joint_move(
     qd_start=None,
     qd_goal=None,
     min_duration: float | None = None,
+    qdd_start=None,
 ) -> PlanResult:
     """move_p: the time-optimal jerk-limited joint move from q_start to q_goal, or one that
     takes `min_duration` where the optimum would arrive sooner (to meet something on time).
 
     Runs under `limits.scaled(speed_fraction)`; start and goal velocities default to rest and
-    must lie within the scaled velocity limits.
+    must lie within the scaled velocity limits. `qdd_start` (default 0) starts the move from
+    the middle of another, braking or speeding up, so the two join without a jump in q̈.
     """
     reason = speed_fraction_reason(speed_fraction)
     if reason:
@@ -185,7 +189,7 @@ def plan_joint_move(
     if reason:
         return _fail(reason)
     seg, reason = _ruckig_leg(
-        ruckig.Ruckig(lim.n), lim, q_start, qd_start, q_goal, qd_goal, min_duration
+        ruckig.Ruckig(lim.n), lim, q_start, qd_start, q_goal, qd_goal, min_duration, qdd_start
     )
     return PlanResult(True, "", JointTrajectory([seg])) if seg else _fail(reason)
 

@@ -202,10 +202,13 @@ def arc_toss(
     watch_s: float = 2.0,
     speed_fraction: float = SPEED_FRACTION,
     nearest_within: float | None = None,
+    ride_out: bool = True,
 ) -> tuple[TossOutcome, ArcPlan | None]:
     """Run the first of `plans` the arm can reach from where it is, with `item` in the hand, as
     `throw.toss` runs a line: of the plans about as likely as the best (`nearest_within`), the
-    one whose release state comes soonest."""
+    one whose release state comes soonest. Without `ride_out` it returns as the margin after
+    the release ends, the arm braking under the servo: the next move takes over from there
+    (`stage.start_state`) instead of starting from rest."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     v_max = np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
@@ -227,4 +230,5 @@ def arc_toss(
     # 8 ms they take), and on the arc that velocity turns. Opened 12 ms early, items flew 3° off
     # heading, about 1° per rad/s of the base's turn, both ways round (11 throws of 4 kinds).
     t_open = t_release
-    return let_go(station, item, t_open, trajectory.duration, rim_z, watch_s, d.time), plan
+    t_run = trajectory.duration if ride_out else t_release + limits.margin_s
+    return let_go(station, item, t_open, t_run, rim_z, watch_s, d.time), plan

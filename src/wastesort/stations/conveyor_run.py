@@ -40,6 +40,7 @@ from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
 from .run_report import RunResult, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
+from .stage import start_state
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
@@ -244,10 +245,11 @@ class ConveyorRun:
         """To the watch pose, beside the belt: an arm left over the belt after a missed grasp
         hides the items under it from the overhead camera, look after look."""
         drive, d = self.st.drive, self.d
-        q = drive.state.q(d)
+        q, qd, qdd = start_state(drive, d)
         if self.q_watch is None or np.abs(q - self.q_watch).max() < 0.05:
             return
-        move = plan_joint_move(q, self.q_watch, drive.servo.limits, self.cfg.speed_fraction)
+        move = plan_joint_move(q, self.q_watch, drive.servo.limits, self.cfg.speed_fraction,
+                               qd_start=qd, qdd_start=qdd)  # fmt: skip
         if move.ok:
             follow(self.st, move, settle_s=0.0)
 
@@ -367,7 +369,7 @@ class ConveyorRun:
                 res, used = arc_toss(
                     st, item, arcs_for(st, target, ratio, cfg.speed_fraction), rim_z,
                     self.limits, watch_s=0.0, speed_fraction=cfg.speed_fraction,
-                    nearest_within=cfg.toss_slack,
+                    nearest_within=cfg.toss_slack, ride_out=False,
                 )  # fmt: skip
             else:
                 res, used = throw(

@@ -14,7 +14,7 @@ from wastesort.grasp.hand import HandGeometry
 from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
 
-from .stage import run_for
+from .stage import run_for, start_state
 
 UNREACHABLE = "pre-grasp pose unreachable"
 NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
@@ -159,7 +159,7 @@ def pick_moving(
     that `close_s` can be a fraction of a full stroke's time."""
     drive, d = station.drive, station.scene.data
     e = np.asarray(along_W, float)
-    q0 = drive.state.q(d)
+    q0, qd0, qdd0 = start_state(drive, d)  # from a moving arm, the move takes over its plan
     if preshape_margin_m is not None:
         drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
     # The meeting time: each try plans the move to where the item will be at t_meet, stretched
@@ -179,8 +179,9 @@ def pick_moving(
         if not down.ok:
             return PickOutcome(False, None, down.reason)
         q_pre, qd_pre = down.trajectory.at(0.0)[:2]
-        plan = plan_joint_move(q0, q_pre, drive.servo.limits, speed_fraction, qd_goal=qd_pre,
-                               min_duration=t_meet - d.time)  # fmt: skip
+        plan = plan_joint_move(q0, q_pre, drive.servo.limits, speed_fraction, qd_start=qd0,
+                               qd_goal=qd_pre, min_duration=t_meet - d.time,
+                               qdd_start=qdd0)  # fmt: skip
         if not plan.ok:
             return PickOutcome(False, None, plan.reason)
         t_next = d.time + plan.trajectory.duration

@@ -20,6 +20,7 @@ from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.tracking import Track, intercept
 
 from .pick import pre_grasp
+from .stage import start_state
 
 SCHEDULES = ("fifo", "nearest")
 
@@ -34,9 +35,9 @@ class Choice:
 
 def time_to_reach(station, hand, grasp: Grasp, track: Track, speed_fraction: float):
     """T(p) for `intercept`: seconds of the joint move to the pre-grasp of `grasp`, shifted to
-    p; None where IK finds no pre-grasp."""
+    p, from where the arm is now and how it moves; None where IK finds no pre-grasp."""
     drive, d = station.drive, station.scene.data
-    q0 = drive.state.q(d)
+    q0, qd0, qdd0 = start_state(drive, d)
 
     def T(p_W: np.ndarray) -> float | None:
         X_WG = grasp.X_WG.copy()
@@ -44,7 +45,8 @@ def time_to_reach(station, hand, grasp: Grasp, track: Track, speed_fraction: flo
         best = pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
         if best is None:
             return None
-        move = plan_joint_move(q0, best[1].q, drive.servo.limits, speed_fraction)
+        move = plan_joint_move(q0, best[1].q, drive.servo.limits, speed_fraction, qd_start=qd0,
+                               qdd_start=qdd0)  # fmt: skip
         return move.trajectory.duration if move.ok else None
 
     return T

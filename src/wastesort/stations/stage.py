@@ -133,6 +133,16 @@ def drive_arm(
     return ArmDrive(unit, state, servo, gripper, ArmIK(ik_model, ik_unit, limits))
 
 
+def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, q̇, q̈) a new plan for the arm starts from: the servo's running plan at this instant
+    (the arm braking after a throw, say), or the measured joints at rest once it holds still."""
+    planned = drive.servo.planned(data.time)
+    if planned is not None:
+        return planned
+    q = drive.state.q(data)
+    return q, np.zeros_like(q), np.zeros_like(q)
+
+
 def run_for(station, seconds: float) -> None:
     """Step `station` for `seconds` of simulated time."""
     for _ in range(round(seconds / station.scene.model.opt.timestep)):

@@ -31,7 +31,7 @@ class TossOutcome:
     v_release_W: np.ndarray | None = None  # and its velocity
     p_land_W: np.ndarray | None = None  # where it came down through the target's height
     bin: str | None = None  # the bin it rests in, None if none
-    arm_s: float = np.nan  # from the throw's first move until the arm is at rest again
+    arm_s: float = np.nan  # from the throw's first move until the arm is at rest, or handed on
 
 
 @dataclass(frozen=True)
