@@ -9,7 +9,8 @@ p_R, its TCP moving at the velocity ballistics asks for and turning about the ve
 
 q̇_R the least-norm solution within the joint speed limits. The open command goes out as the
 arm reaches the release state; the arm keeps q̇_R for a margin and then brakes. The release is
-on the way, not at the end of a second move.
+on the way, not at the end of a second move; and the run's next move takes over the braking arm
+instead of waiting for it to stop (`ride_out=False`).
 
 Release points are searched once per bin over a grid of bearings, radii and heights around the
 base, each with the elevations θ ballistics allows; a point is kept where the arm can reach it
@@ -31,6 +32,7 @@ from wastesort.toss.ballistics import ReleaseNoise, hit_probability, release_vel
 from wastesort.toss.release import BinTarget, TossLimits
 
 from .pick import SPEED_FRACTION, solve_in_branch
+from .stage import start_state
 from .throw import (
     TossOutcome,
     base_turned,
@@ -106,10 +108,13 @@ def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarr
     return reason
 
 
-def arc_trajectory(drive, q0, q_R, qd_R, limits: TossLimits, speed_fraction: float):
-    """(the joint trajectory: to the release state, on at q̇_R for the margin, the stop; the time
-    of the release state), or why there is none."""
-    out = plan_joint_move(q0, q_R, drive.servo.limits, speed_fraction, qd_goal=qd_R)
+def arc_trajectory(
+    drive, q0, q_R, qd_R, limits: TossLimits, speed_fraction: float, qd0=None, qdd0=None
+):
+    """(the joint trajectory from (q0, qd0, qdd0): to the release state, on at q̇_R for the
+    margin, the stop; the time of the release state), or why there is none."""
+    out = plan_joint_move(q0, q_R, drive.servo.limits, speed_fraction, qd_start=qd0,
+                          qd_goal=qd_R, qdd_start=qdd0)  # fmt: skip
     if not out.ok:
         return out.reason
     q_on = q_R + qd_R * limits.margin_s
@@ -210,14 +215,14 @@ def arc_toss(
     the release ends, the arm braking under the servo: the next move takes over from there
     (`stage.start_state`) instead of starting from rest."""
     drive, d = station.drive, station.scene.data
-    q0 = drive.state.q(d)
+    q0, qd0, qdd0 = start_state(drive, d)
     v_max = np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
 
     def attempt(plan):
         state = release_state(drive, plan, q0, station.layout.arm_ready, v_max)
         if isinstance(state, str):
             return state
-        arc = arc_trajectory(drive, q0, *state, limits, speed_fraction)
+        arc = arc_trajectory(drive, q0, *state, limits, speed_fraction, qd0, qdd0)
         return arc if isinstance(arc, str) else (arc[1], arc)
 
     plan, got = soonest_likely(plans, nearest_within, attempt, "no arc throw planned")

@@ -9,7 +9,9 @@ classifier, back-projection onto the calibrated belt plane. Tracks carry each it
 velocity from consecutive looks, about two seconds apart: one as the arm lifts an item away,
 one after its release, when the arm is away from the belt and hides nothing; a look costs
 `latency_s` of simulated time before anything acts on it. The arm tosses from where its grasp
-ended and picks again from where its toss ended: there is no home pose in the cycle.
+ended and picks again from where its toss ended: there is no home pose in the cycle. After an
+arc throw it is not even brought to rest: the look, its latency and the move to the next item
+begin as it brakes, the move taking over the braking plan (`stage.start_state`).
 """
 
 from __future__ import annotations
