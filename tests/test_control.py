@@ -124,6 +124,28 @@ def test_move_L_keeps_the_tool_on_the_straight_line():
     assert np.linalg.norm(drive.state.X_WG(d)[:3, 3] - p1) < 0.005
 
 
+def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_limits():
+    # The knots hold the tool's orientation as well as its position: rates that solve only the
+    # translational rows of J were about 1 rad/s off, and the quintics between the knots then
+    # asked for some 300 rad/s² (the UR5e's limit here is 8).
+    from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
+
+    st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
+    d, drive = st.scene.data, st.drive
+    X0 = drive.state.X_WG(d)
+    down = plan_line(X0[:3, 3], X0[:3, 3] - [0.0, 0.0, 0.1], X0[:3, :3], X0[:3, :3], 0.5, 4.0, 60.0)
+    plan = line_in_joint_space(drive.ik, carried(down, [1.0, 0.0, 0.0], 0.2), drive.state.q(d))
+    assert plan.ok, plan.reason
+    segments = plan.trajectory.segments
+    knots = np.array([s.at(0.0)[0] for s in segments])
+    rates = np.array([s.at(0.0)[1] for s in segments])
+    dt = segments[0].duration
+    central = (knots[2:] - knots[:-2]) / (2 * dt)
+    np.testing.assert_allclose(rates[1:-1], central, atol=0.05)
+    qdd = plan.trajectory.sample(0.001)[3]
+    assert np.abs(qdd).max() < 4 * max(drive.servo.limits.a_max)
+
+
 def test_cartesian_impedance_settles_on_its_target():
     from wastesort.motion.control import cartesian_impedance
 

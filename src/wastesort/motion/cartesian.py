@@ -151,26 +151,35 @@ def plan_toss_line(
     return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
 
 
-def tcp_jacobian(ik: ArmIK, q: np.ndarray, angular: bool = True) -> np.ndarray:
+def tcp_jacobian(ik: ArmIK, q: np.ndarray) -> np.ndarray:
     """Jacobian of the TCP in W by central differences of forward kinematics: 3 × n
-    translational rows, over 3 angular ones if `angular` (a move_L's knots need only the first)."""
+    translational rows over 3 angular ones."""
     eps = 1e-6
-    J = np.zeros((6 if angular else 3, len(q)))
+    J = np.zeros((6, len(q)))
     for i in range(len(q)):
         dq = np.zeros(len(q))
         dq[i] = eps
         X_plus, X_minus = ik.fk(q + dq), ik.fk(q - dq)
         J[:3, i] = (X_plus[:3, 3] - X_minus[:3, 3]) / (2 * eps)
-        if angular:
-            w = Rotation.from_matrix(X_plus[:3, :3] @ X_minus[:3, :3].T).as_rotvec()
-            J[3:, i] = w / (2 * eps)
+        w = Rotation.from_matrix(X_plus[:3, :3] @ X_minus[:3, :3].T).as_rotvec()
+        J[3:, i] = w / (2 * eps)
     return J
+
+
+def _angular_velocity(line, t: float, h: float = 1e-4) -> np.ndarray:
+    """ω_W of the tool along `line` at t, by a difference of its orientations."""
+    t0, t1 = (t, t + h) if t + h <= line.duration else (t - h, t)
+    R0, R1 = line.at(t0)[1], line.at(t1)[1]
+    return Rotation.from_matrix(R1 @ R0.T).as_rotvec() / h
 
 
 def line_in_joint_space(
     ik: ArmIK, line: LineTrajectory, q_start: np.ndarray, dt: float = 0.02
 ) -> PlanResult:
-    """The joint trajectory that moves the TCP along `line`, or why there is none."""
+    """The joint trajectory that moves the TCP along `line`, or why there is none: IK at knots
+    dt apart, joined by quintics whose knot rates solve J(q) q̇ = (v, ω), all six rows. Rates that
+    solve the translational rows alone disagree with the knots (which also hold the tool's
+    orientation) by about 1 rad/s, and the quintics between then ask for some 300 rad/s²."""
     times = np.append(np.arange(0.0, line.duration, dt), line.duration)
     knots_q, knots_qd = [], []
     q = np.asarray(q_start, float)
@@ -183,7 +192,8 @@ def line_in_joint_space(
             return PlanResult(False, f"move_L: at t={t:.2f} s {r.reason}", None)
         q = r.q
         knots_q.append(q)
-        knots_qd.append(np.linalg.pinv(tcp_jacobian(ik, q, angular=False), rcond=1e-3) @ v_W)
+        twist = np.r_[v_W, _angular_velocity(line, t)]
+        knots_qd.append(np.linalg.pinv(tcp_jacobian(ik, q), rcond=1e-3) @ twist)
     segments = [
         QuinticSegment(
             knots_q[k], knots_q[k + 1], times[k + 1] - times[k], knots_qd[k], knots_qd[k + 1]
