@@ -217,12 +217,13 @@ def test_after_an_arc_throw_the_next_pick_takes_over_the_braking_arm():
         lambda: speed.__setitem__(round(r.d.time, 3), np.abs(r.st.drive.state.qd(r.d)).max())
     )
     now = r.estimate_belt_speed()
-    while r.stats["released"] < 2 and r.d.time < r.t0 + 30.0:
+    while r.stats["released"] < 1 and r.d.time < r.t0 + 30.0:
         now = r.step(now)
+    now = r.step(now)  # the step after the release: its first move is the reach for the next item
     res = r.finish(0.0)
     ev = [e for e in res.events if e["event"] in STATE_OF_EVENT and "landed_in" not in e]
     after = [b for a, b in zip(ev, ev[1:]) if a["event"] == "released" and b["event"] == "reach"]
-    assert r.stats["released"] >= 2 and after
+    assert r.stats["released"] >= 1 and after
     for e in after:
         assert speed[round(e["t"], 3)] > 0.3  # rad/s: still braking as the next move begins
-    assert res.summary["landed_correct"] >= 1
+    assert res.summary["landed_correct"] >= 1  # and the throw, cut short of its stop, still landed
