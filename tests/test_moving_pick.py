@@ -40,7 +40,7 @@ def test_a_pick_takes_over_an_arm_still_moving_from_its_last_move():
     away = plan_joint_move(q, q + [-1.2, 0.3, -0.3, 0.0, 0.0, 0.5], drive.servo.limits)
     drive.servo.follow(away.trajectory, d.time)
     st.run(0.35)
-    q_now, qd_now, _ = start_state(drive, d)
+    _, qd_now, _ = start_state(drive, d)
     assert np.abs(qd_now).max() > 1.0
     targets = []
     st.watchers.append(lambda: targets.append(drive.servo.target(d.time)[1].copy()))

@@ -166,10 +166,13 @@ def tcp_jacobian(ik: ArmIK, q: np.ndarray) -> np.ndarray:
     return J
 
 
-def _angular_velocity(line, t: float, h: float = 1e-4) -> np.ndarray:
-    """ω_W of the tool along `line` at t, by a difference of its orientations."""
-    t0, t1 = (t, t + h) if t + h <= line.duration else (t - h, t)
-    R0, R1 = line.at(t0)[1], line.at(t1)[1]
+def _angular_velocity(line, t: float, R_W: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    """ω_W of the tool along `line` at t, where its orientation is R_W, by a difference with its
+    orientation h later (h earlier at the line's end)."""
+    if t + h <= line.duration:
+        R0, R1 = R_W, line.at(t + h)[1]
+    else:
+        R0, R1 = line.at(t - h)[1], R_W
     return Rotation.from_matrix(R1 @ R0.T).as_rotvec() / h
 
 
@@ -192,7 +195,7 @@ def line_in_joint_space(
             return PlanResult(False, f"move_L: at t={t:.2f} s {r.reason}", None)
         q = r.q
         knots_q.append(q)
-        twist = np.r_[v_W, _angular_velocity(line, t)]
+        twist = np.r_[v_W, _angular_velocity(line, t, R_W)]
         knots_qd.append(np.linalg.pinv(tcp_jacobian(ik, q), rcond=1e-3) @ twist)
     segments = [
         QuinticSegment(
