@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from wastesort.errors import ConfigError
 from wastesort.motion.cartesian import plan_line
 from wastesort.motion.limits import IIWA14, LIMITS, PANDA, UR5E
 from wastesort.motion.trajectory import (
@@ -280,11 +281,28 @@ def test_stop_from_moving_comes_to_rest_within_the_limits_and_refuses_an_oversho
     assert not res.ok and "overshoot" in res.reason, res.reason
 
 
+def test_a_gentler_stop_keeps_the_speed_limits_and_brakes_at_f_squared_the_acceleration():
+    # As the arc's stop after a release: from joint speeds a slowed-down move could not have,
+    # braking as that move would.
+    q, qd = np.zeros(6), np.array([2.5, -1.0, 0.5, 0.0, 0.0, -3.0])
+    gentle = UR5E.gentler(0.5)
+    assert gentle.v_max == UR5E.v_max
+    np.testing.assert_allclose(gentle.a_max, np.array(UR5E.a_max) / 4)
+    np.testing.assert_allclose(gentle.j_max, np.array(UR5E.j_max) / 8)
+    slow, brisk = plan_stop(q, qd, gentle), plan_stop(q, qd, UR5E)
+    assert slow.ok and brisk.ok, (slow.reason, brisk.reason)
+    assert not plan_stop(q, qd, UR5E, 0.5).ok  # scaled(0.5) also halves the speed limits
+    assert slow.trajectory.duration > 1.9 * brisk.trajectory.duration
+    _assert_within(slow.trajectory, gentle)
+    with pytest.raises(ConfigError, match="fraction"):
+        UR5E.gentler(0.0)
+
+
 def test_a_move_that_takes_over_a_moving_arm_starts_in_its_state():
     # Mid-way through a move the arm is moving and accelerating; a new move from there must
     # ask for the same q, q̇ and q̈ at its start, or the servo's target jumps as it takes over.
     first = plan_joint_move(np.zeros(6), np.full(6, 1.5), UR5E)
-    q, qd, qdd = first.trajectory.at(0.2)
+    q, qd, qdd = first.trajectory.at(0.06)
     assert np.abs(qdd).max() > 1.0 and np.abs(qd).max() > 0.3  # still speeding up
     q_goal = np.full(6, -0.5)
     res = plan_joint_move(q, q_goal, UR5E, qd_start=qd, qdd_start=qdd)

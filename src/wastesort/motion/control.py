@@ -133,6 +133,16 @@ def cartesian_impedance(
     return J.T @ F + N @ tau_null + arm.bias(data)
 
 
+@dataclass
+class TorqueDemand:
+    """What a servo asked of the motors: per joint the peak |τ| / τ_max before the clip, and the
+    simulated seconds during which some joint was asked for more than it has (the arm then lags
+    its plan: the plan was beyond the arm's real limits)."""
+
+    peak_ratio: np.ndarray
+    clipped_s: float = 0.0
+
+
 class JointServo:
     """Tracks a joint trajectory with computed torque, or holds the last target when it ends.
 
@@ -154,6 +164,8 @@ class JointServo:
         self.q_hold = np.asarray(q_hold, float)
         self.trajectory: JointTrajectory | None = None
         self.t0 = 0.0
+        self.demand = TorqueDemand(np.zeros(len(q_hold)))
+        self._tau_max = np.asarray(limits.tau_max, float)
 
     def follow(self, trajectory: JointTrajectory, t_now: float) -> None:
         self.trajectory, self.t0 = trajectory, t_now
@@ -184,4 +196,8 @@ class JointServo:
     def apply(self, data: mujoco.MjData) -> np.ndarray:
         q_d, qd_d, qdd_d = self.target(data.time)
         tau = computed_torque(self.arm, data, q_d, qd_d, qdd_d, self.kp, self.kd)
+        ratio = np.abs(tau) / self._tau_max
+        np.maximum(self.demand.peak_ratio, ratio, out=self.demand.peak_ratio)
+        if ratio.max() > 1.0:
+            self.demand.clipped_s += self.arm.model.opt.timestep
         return self.arm.write(data, tau, self.limits)

@@ -2,13 +2,13 @@
 
 Units are SI throughout: q in rad, qd in rad/s, qdd in rad/s², jerk in rad/s³, torque in N·m.
 Where a vendor publishes no number (UR and KUKA give no acceleration or jerk limit) the value is
-our conservative choice and says so.
+our choice and says why.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -74,6 +74,15 @@ class JointLimits:
             tau_max=self.tau_max,
         )
 
+    def gentler(self, fraction: float) -> JointLimits:
+        """The same speed limits, with a·f² and j·f³: moves from any speed the arm may have,
+        accelerating as a move at `fraction` f of full speed would."""
+        f = float(fraction)
+        if not 0.0 < f <= 1.0:
+            raise ConfigError("fraction", f"{f} not in (0, 1]")
+        return replace(self, a_max=tuple(a * f**2 for a in self.a_max),
+                       j_max=tuple(j * f**3 for j in self.j_max))  # fmt: skip
+
     def check(self, q, qd=None, name: str = "q", qd_name: str = "qd") -> str | None:
         """A one-line reason if `q` (or `qd`) is malformed or outside the limits, else None.
 
@@ -138,17 +147,19 @@ TWO_PI = 2.0 * math.pi
 
 # UR5e. Position: the controller allows ±360° on every joint; Menagerie's model limits the elbow
 # to ±180° (it would hit the upper arm beyond), so we do too. Speed: UR5e datasheet, base and
-# shoulder and elbow 180 °/s, wrists 180 °/s. Acceleration: UR publishes no maximum; the teach
-# pendant's "max joint acceleration" setting is ≈ 800 °/s² ≈ 14 rad/s², we pick a conservative
-# 8 rad/s². Jerk: UR publishes none; 80 rad/s³ is our choice. Torque: UR5e datasheet, size-3
-# joints (base, shoulder, elbow) 150 N·m, size-1 joints (wrists) 28 N·m.
+# shoulder and elbow 180 °/s, wrists 180 °/s. Torque: UR5e datasheet, size-3 joints (base,
+# shoulder, elbow) 150 N·m, size-1 joints (wrists) 28 N·m. Acceleration and jerk: UR publishes
+# none; its joints are limited by torque, and what a torque gives depends on the pose. 25 rad/s²
+# and 500 rad/s³ are the most for which full-speed moves over the conveyor with a 0.5 kg item in
+# the hand stay within the torques, by inverse dynamics (`motion/torque.py`,
+# tests/test_torque.py): the shoulder needs up to 0.89 of its 150 N·m there, 1.0 at 30 rad/s².
 UR5E = JointLimits(
     robot="ur5e",
     q_min=(-TWO_PI, -TWO_PI, -math.pi, -TWO_PI, -TWO_PI, -TWO_PI),
     q_max=(TWO_PI, TWO_PI, math.pi, TWO_PI, TWO_PI, TWO_PI),
     v_max=_deg(180, 180, 180, 180, 180, 180),
-    a_max=(8.0,) * 6,
-    j_max=(80.0,) * 6,
+    a_max=(25.0,) * 6,
+    j_max=(500.0,) * 6,
     tau_max=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
 )
 

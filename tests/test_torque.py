@@ -1,0 +1,97 @@
+"""The torques the UR5e's plans ask for, against its datasheet joint torques, in the real station:
+the acceleration limits it plans with are ours (UR publishes only torques), so this is their
+check."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wastesort import stations
+from wastesort.motion.torque import TorqueCheck
+from wastesort.motion.trajectory import plan_joint_move
+from wastesort.stations.pick import solve_in_branch
+from wastesort.world.config_file import station_layout
+
+
+@pytest.fixture(scope="module")
+def station():
+    layout = station_layout("conveyor", items=1, items_on_belt=0, feed_rate=0.0)
+    return stations.build("conveyor", layout, seed=0)
+
+
+def _pre_grasps(st, n: int, seed: int) -> list[np.ndarray]:
+    """Joints with the tool pointing down over the belt's pick window, at random headings and
+    heights: where the main job's moves start and end."""
+    rng, ready = np.random.default_rng(seed), np.asarray(st.layout.arm_ready, float)
+    out = []
+    while len(out) < n:
+        yaw = rng.uniform(-np.pi, np.pi)
+        c, s = np.cos(yaw), np.sin(yaw)
+        X = np.eye(4)
+        X[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
+        X[:3, 3] = [rng.uniform(-0.55, 0.35), st.belt.y_center + rng.uniform(-0.2, 0.2),
+                    st.belt.top_z + rng.uniform(0.1, 0.3)]  # fmt: skip
+        ik = solve_in_branch(st.drive, X, ready, ready)
+        if ik is not None:
+            out.append(ik.q)
+    return out
+
+
+def test_at_rest_the_check_asks_for_the_gravity_torque_the_simulation_has(station):
+    drive, d = station.drive, station.scene.data
+    plan = plan_joint_move(drive.state.q(d), drive.state.q(d) + 1e-9, drive.servo.limits)
+    check = TorqueCheck(station.scene.model, drive.state, drive.servo.limits)
+    gravity = np.abs(drive.state.bias(d)) / np.asarray(drive.servo.limits.tau_max)
+    assert gravity[1] > 0.02  # the shoulder holds the arm up (7 N·m at the ready pose)
+    np.testing.assert_allclose(check.peak_ratio(d, plan.trajectory), gravity, atol=0.01)
+
+
+def test_a_payload_in_the_hand_loads_the_shoulder(station):
+    drive, d = station.drive, station.scene.data
+    plan = plan_joint_move(drive.state.q(d), drive.state.q(d) + 1e-9, drive.servo.limits)
+    model, limits = station.scene.model, drive.servo.limits
+    empty = TorqueCheck(model, drive.state, limits).peak_ratio(d, plan.trajectory)
+    loaded = TorqueCheck(model, drive.state, limits, payload_kg=0.5).peak_ratio(d, plan.trajectory)
+    assert loaded[1] > empty[1] + 0.005  # 0.5 kg at ≥ 0.3 m out: ≥ 1.5 N·m of 150
+
+
+def test_full_speed_moves_over_the_belt_stay_within_the_ur5e_torques(station):
+    """Moves between pick poses at the planning limits, holding the heaviest item (a 0.49 kg
+    glass bottle), need less than every joint's torque; at four times the acceleration and
+    jerk limits some need more, so the check can fail."""
+    drive, d = station.drive, station.scene.data
+    limits = drive.servo.limits
+    check = TorqueCheck(station.scene.model, drive.state, limits, payload_kg=0.5)
+    fast = dataclasses.replace(limits, a_max=tuple(4 * a for a in limits.a_max),
+                               j_max=tuple(16 * j for j in limits.j_max))  # fmt: skip
+    q = _pre_grasps(station, 16, seed=5)
+    peaks, fast_peaks = [], []
+    for q0, q1 in zip(q[::2], q[1::2]):
+        for lim, out in ((limits, peaks), (fast, fast_peaks)):
+            plan = plan_joint_move(q0, q1, lim)
+            assert plan.ok, plan.reason
+            out.append(check.peak_ratio(d, plan.trajectory).max())
+    assert max(peaks) < 1.0, peaks
+    assert max(fast_peaks) > 1.0, fast_peaks
+
+
+def test_the_servo_counts_the_time_a_plan_asks_beyond_the_torques(station):
+    drive, d = station.drive, station.scene.data
+    q0, q1 = _pre_grasps(station, 2, seed=7)
+    limits = drive.servo.limits
+
+    def run(lim) -> float:
+        drive.servo.hold(q0)
+        station.run(0.5)
+        drive.servo.demand.clipped_s = 0.0
+        plan = plan_joint_move(drive.state.q(d), q1, lim)
+        drive.servo.follow(plan.trajectory, d.time)
+        station.run(plan.trajectory.duration + 0.2)
+        return drive.servo.demand.clipped_s
+
+    assert run(limits) == 0.0
+    too_fast = dataclasses.replace(limits, a_max=tuple(6 * a for a in limits.a_max),
+                                   j_max=tuple(36 * j for j in limits.j_max))  # fmt: skip
+    assert run(too_fast) > 0.0
+    assert drive.servo.demand.peak_ratio.max() > 1.0
