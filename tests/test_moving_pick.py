@@ -52,6 +52,20 @@ def test_a_pick_takes_over_an_arm_still_moving_from_its_last_move():
     assert step <= max(drive.servo.limits.a_max) * st.scene.model.opt.timestep * 1.01
 
 
+def test_a_pick_handed_on_mid_lift_returns_with_the_item_held_and_the_arm_still_lifting():
+    st, item, grasp, t_seen, v = _item_seen_on_the_belt(0)
+    drive, d = st.drive, st.scene.data
+    closes = []
+    st.watchers.append(lambda: closes.append(drive.state.X_WG(d)[2, 3]) if drive.gripper.closing
+                       and not closes else None)  # fmt: skip
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v, handoff_m=0.04)
+    assert out.reached and out.held_body == st.scene.item_body[item], out.reason
+    risen = drive.state.X_WG(d)[2, 3] - closes[0]
+    assert 0.035 <= risen < 0.08, risen  # on the 10 ms grid, the arm lagging its plan a little
+    _, qd, _ = start_state(drive, d)
+    assert drive.servo.planned(d.time) is not None and np.abs(qd).max() > 0.05  # still lifting
+
+
 def _item_seen_on_the_belt(seed):
     v = 0.2
     layout = station_layout("conveyor", belt_speed=v, feed_rate=0.0, items_on_belt=0, items=8)

@@ -31,7 +31,8 @@ console = Console()
 
 STATION_HELP = "conveyor | pedestals | floor"
 LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, ...)."
-THROW_DEFAULT = "line"
+RUN_THROW_DEFAULT = "arc"  # RunConfig.throw
+TOSS_THROW_DEFAULT = "line"  # TossBench.throw
 THROW_HELP = "line (seed 001's move_L toss) | arc (let go at the end of one joint move)"
 
 
@@ -429,7 +430,7 @@ def fit_grasp_scorer(
 def run_station(
     station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
     placement: str = typer.Option("toss", help="toss | place"),
-    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
+    throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
     items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
     minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
@@ -617,7 +618,7 @@ def bench_toss(
         True, help="Correct each kind's speed by models/toss_residual.json."
     ),
     grip: float = typer.Option(15.0, help="Grip force, N."),
-    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
+    throw: str = typer.Option(TOSS_THROW_DEFAULT, help=THROW_HELP),
     workers: int = typer.Option(1, help="Processes running trials in parallel."),
     out: Path | None = typer.Option(
         None, help="JSONL of every throw (input of fit-toss-residual)."
@@ -695,7 +696,7 @@ def bench_run(
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
     out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
     placement: list[str] = typer.Option(["toss", "place"], help="toss and/or place."),
-    throw: str = typer.Option(THROW_DEFAULT, help=THROW_HELP),
+    throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
     minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),

@@ -133,6 +133,12 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         out[p]["seconds_per_grasp_by_state"] = (
             {k: round(v / tried, 3) for k, v in budget.items()} if tried else None
         )
+        # The arm's torque over all episodes: the highest demand, the time beyond the limits.
+        peaks = [r["torque_peak_ratio"] for r in mine if "torque_peak_ratio" in r]
+        if peaks:
+            out[p]["torque_peak_ratio"] = np.max(peaks, axis=0).round(3).tolist()
+            clipped = sum(r["torque_clipped_seconds"] for r in mine)
+            out[p]["torque_clipped_seconds"] = round(clipped, 3)
         # Pooled over episodes, with the Wilson interval: accuracy is a rate over items.
         hit, n = out[p]["landed_in_target"], out[p]["released"]
         out[p]["toss_accuracy_pooled"] = round(hit / n, 4) if n else None

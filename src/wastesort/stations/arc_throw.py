@@ -8,7 +8,8 @@ p_R, its TCP moving at the velocity ballistics asks for and turning about the ve
     J_v(q_R) q̇_R = v_R,    J_ω,xy(q_R) q̇_R = 0,
 
 q̇_R the least-norm solution within the joint speed limits. The open command goes out as the
-arm reaches the release state; the arm keeps q̇_R for a margin and then brakes. The release is
+arm reaches the release state; the arm keeps q̇_R for a margin and then brakes, gently enough
+that the item falls out of the open pads before they catch up with it. The release is
 on the way, not at the end of a second move; and the run's next move takes over the braking arm
 instead of waiting for it to stop (`ride_out=False`).
 
@@ -118,7 +119,8 @@ def arc_trajectory(
     if not out.ok:
         return out.reason
     q_on = q_R + qd_R * limits.margin_s
-    stop = plan_stop(q_on, qd_R, drive.servo.limits, speed_fraction)
+    braking = drive.servo.limits.scaled(speed_fraction).gentler(limits.stop_fraction)
+    stop = plan_stop(q_on, qd_R, braking)
     if not stop.ok:
         return stop.reason
     # Constant q̇: every coefficient past a1 is zero.

@@ -9,9 +9,10 @@ classifier, back-projection onto the calibrated belt plane. Tracks carry each it
 velocity from consecutive looks, about two seconds apart: one as the arm lifts an item away,
 one after its release, when the arm is away from the belt and hides nothing; a look costs
 `latency_s` of simulated time before anything acts on it. The arm tosses from where its grasp
-ended and picks again from where its toss ended: there is no home pose in the cycle. After an
-arc throw it is not even brought to rest: the look, its latency and the move to the next item
-begin as it brakes, the move taking over the braking plan (`stage.start_state`).
+ended and picks again from where its toss ended: there is no home pose in the cycle. With the
+arc throw (the default) it is not even brought to rest: the throw takes over the lift 4 cm up,
+and after the release the look, its latency and the move to the next item begin as it brakes,
+each move taking over the running plan (`stage.start_state`).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
 from .run_report import RunResult, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
-from .stage import start_state
+from .stage import finish_plan, start_state
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
@@ -51,6 +52,7 @@ CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("center", "gpd")
 ITEM_VELOCITIES = ("belt", "own")
 NEAR_A_MISS_M = 0.15  # a missed grasp may have pushed items this close to it
+LIFT_M = 0.10  # how far the pick lifts the item before the release move
 
 
 @dataclass(frozen=True)
@@ -71,10 +73,12 @@ class RunConfig:
     latency_s: float = 0.15  # simulated time from a look to acting on it
     window_x: tuple[float, float] = (-0.55, 0.35)  # where along the belt the arm picks, m
     max_tries: int = 2  # grasps per item before it is let pass
-    close_s: float = 0.3  # dwell over the item while the fingers close on it
+    # Dwell over the item while the fingers close on it: from 2 cm wider than the grasp, the
+    # 2F-85 closes in about 0.14 s.
+    close_s: float = 0.2
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
-    # Twice the static picks' tool speed: about 0.4 s a line.
-    tool: ToolMoves = ToolMoves(0.5, 4.0, 60.0, 0.05)
+    # Twice the static picks' tool speed, and quicker to it: about 0.25 s a line.
+    tool: ToolMoves = ToolMoves(0.5, 8.0, 200.0, 0.0)
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     # What carries a track on between looks: the belt's speed (a median over many items), or
     # each item's own move between two looks, which a centre off by a cm in either skews.
@@ -83,7 +87,10 @@ class RunConfig:
     vlm: VlmSettings = field(default_factory=VlmSettings)
     # A TOML or YAML file of conveyor layout fields (bins, belt, camera, ...), as `render` takes.
     layout_file: str | None = None
-    throw: str = "line"  # how a toss lets go: THROWS
+    throw: str = "arc"  # how a toss lets go: THROWS
+    # With the arc: the throw takes over the lift once the tool is this far up (m), instead of
+    # waiting for the lift to end; None waits. Other releases always wait.
+    lift_handoff_m: float | None = 0.04
 
     def layout(self):
         """The station's layout: defaults, then `layout_file`, then the belt speed and feed
@@ -116,6 +123,9 @@ class RunConfig:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
         if self.feed_rate < 0:
             raise ConfigError("feed_rate", f"must be >= 0, got {self.feed_rate}")
+        if self.lift_handoff_m is not None and not 0 < self.lift_handoff_m <= LIFT_M:
+            raise ConfigError("lift_handoff_m", f"must be in (0, {LIFT_M}] m, got "
+                              f"{self.lift_handoff_m}")  # fmt: skip
         self.layout()  # a missing or bad layout file fails here, before a run starts
 
 
@@ -332,8 +342,9 @@ class ConveyorRun:
             lot.grasps += 1
         watch_close = self._watch_the_close(item, track, e, lot)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
-                          close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
-                          preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool)  # fmt: skip
+                          lift_m=LIFT_M, close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
+                          preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool,
+                          handoff_m=self._handoff_m())  # fmt: skip
         st.watchers.remove(watch_close)
         # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
         # the books follow what it really holds.
@@ -381,6 +392,7 @@ class ConveyorRun:
                     res, used = throw(tosses_for(st, target, ratio))
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
+            finish_plan(st)  # a lift handed on to a throw that found no plan
             if cfg.placement == "toss":
                 log.add(d.time, "place_instead", lot=lot.lot, reason=reason)
             # Dropped from above the belt's height: a joint move down to the rim from the belt
@@ -401,6 +413,12 @@ class ConveyorRun:
         self.ledger.released(lot, site.name, bin_name)
         return True
 
+    def _handoff_m(self) -> float | None:
+        """How far the lift goes before the throw takes over: only the arc starts from a
+        moving arm."""
+        arc = self.cfg.placement == "toss" and self.cfg.throw == "arc"
+        return self.cfg.lift_handoff_m if arc else None
+
     def finish(self, wall_s: float) -> RunResult:
         """Let what is in the air come down, then close the books."""
         t_stop = self.d.time
@@ -411,7 +429,8 @@ class ConveyorRun:
         self.eyes.close()
         self.log.close()
         summary = summarize(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
-                           self.speed) | cycle_times(self.log.events)  # fmt: skip
+                            self.speed, self.st.drive.servo.demand)  # fmt: skip
+        summary |= cycle_times(self.log.events)
         summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time))
         m, d = self.st.scene.model, self.d
         bins = []

@@ -150,13 +150,16 @@ def pick_moving(
     speed_fraction: float = SPEED_FRACTION,
     preshape_margin_m: float | None = None,
     tool: ToolMoves = ToolMoves(),
+    handoff_m: float | None = None,
 ) -> PickOutcome:
     """Pick an item that rides the belt: `grasp` was planned on it as seen at `t_seen`. The arm
     meets it at the pre-grasp, arriving with the belt's velocity (the meeting time found by
     iteration on the joint move's duration), then goes down, closes and lifts in the
     frame the belt carries, braking that frame to rest during the lift. With
     `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way, so
-    that `close_s` can be a fraction of a full stroke's time."""
+    that `close_s` can be a fraction of a full stroke's time. With `handoff_m` it returns once
+    the lift has raised the tool that far, the arm still lifting: the next move takes over
+    from there (`stage.start_state`)."""
     drive, d = station.drive, station.scene.data
     e = np.asarray(along_W, float)
     q0, qd0, qdd0 = start_state(drive, d)  # from a moving arm, the move takes over its plan
@@ -192,7 +195,7 @@ def pick_moving(
         return PickOutcome(False, None, NO_MEETING)
     follow(station, plan, settle_s=0.0)
     follow(station, down, settle_s=0.0)
-    return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt, tool)
+    return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt, tool, handoff_m)
 
 
 def _carried_line(
@@ -210,8 +213,11 @@ def _carried_line(
     return plan
 
 
-def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt, tool) -> PickOutcome:
-    """Close while keeping station over the item, then lift while braking to rest."""
+def _close_and_lift(
+    station, force_n, lift_m, close_s, e_W, v_belt, tool, handoff_m=None
+) -> PickOutcome:
+    """Close while keeping station over the item, then lift while braking to rest (or until
+    the tool is `handoff_m` up)."""
     drive, d = station.drive, station.scene.data
     q = (
         drive.servo.trajectory.at(drive.servo.trajectory.duration)[0]
@@ -230,5 +236,17 @@ def _close_and_lift(station, force_n, lift_m, close_s, e_W, v_belt, tool) -> Pic
     lift = _carried_line(drive, X[:3, 3], p_up, X[:3, :3], e_W, v_belt, q, tool, 0)
     if not lift.ok:
         return PickOutcome(True, None, lift.reason)
-    follow(station, lift, settle_s=tool.settle_s)
+    if handoff_m is None:
+        follow(station, lift, settle_s=tool.settle_s)
+    else:
+        drive.servo.follow(lift.trajectory, d.time)
+        run_for(station, _time_risen(drive, lift.trajectory, X[2, 3] + handoff_m))
     return PickOutcome(True, drive.gripper.held_body(d))
+
+
+def _time_risen(drive, trajectory, z_W: float, dt: float = 0.01) -> float:
+    """The first time, on a 10 ms grid, at which `trajectory` has the tool at or above z_W."""
+    for t in np.arange(0.0, trajectory.duration, dt):
+        if drive.ik.fk(trajectory.at(t)[0])[2, 3] >= z_W:
+            return float(t)
+    return trajectory.duration

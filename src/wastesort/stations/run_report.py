@@ -75,7 +75,7 @@ def time_budget(events: list[dict], t0: float, t_end: float) -> dict[str, float]
 
 
 def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
-             speed: float) -> dict:  # fmt: skip
+             speed: float, demand) -> dict:  # fmt: skip
     c = ledger.counts()
     released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
     in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
@@ -111,6 +111,10 @@ def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
         "purity_by_bin": ledger.purity_by_bin(),
         "idle_seconds": round(stats["idle_s"], 2),
         "belt_slow_seconds": round(ledger.belt_slow_s, 2),  # ground truth: should be 0
+        # The arm's torque: the servo's peak |τ| / τ_max per joint, and the seconds it was
+        # clipped at τ_max (0 when every plan stayed within the UR5e's joint torques).
+        "torque_peak_ratio": [round(float(x), 3) for x in demand.peak_ratio],
+        "torque_clipped_seconds": round(demand.clipped_s, 3),
     }
 
 
