@@ -4,8 +4,8 @@ UR and KUKA publish joint torque limits but no acceleration limit: what a joint 
 depends on the pose (the inertia the motor sees, the gravity it holds). So an acceleration
 limit is only a planning bound, and the check of it is the torque a plan needs,
     τ(t) = M(q) q̈ + C(q, q̇) q̇ + g(q),
-from MuJoCo's inverse dynamics (`mj_inverse`) on a copy of the station's model, whatever the hand
-holds. The servo clips its commands at the same limits, so a plan beyond them lags.
+from MuJoCo's inverse dynamics (`mj_inverse`) on a copy of the station's model, with a payload
+in the hand. The servo clips its commands at the same limits, so a plan beyond them lags.
 """
 
 from __future__ import annotations
