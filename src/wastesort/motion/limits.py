@@ -64,15 +64,7 @@ class JointLimits:
         if reason:
             raise ConfigError("speed_fraction", reason)
         f = float(speed_fraction)
-        return JointLimits(
-            robot=self.robot,
-            q_min=self.q_min,
-            q_max=self.q_max,
-            v_max=tuple(v * f for v in self.v_max),
-            a_max=tuple(a * f**2 for a in self.a_max),
-            j_max=tuple(j * f**3 for j in self.j_max),
-            tau_max=self.tau_max,
-        )
+        return replace(self.gentler(f), v_max=tuple(v * f for v in self.v_max))
 
     def gentler(self, fraction: float) -> JointLimits:
         """The same speed limits, with a·f² and j·f³: moves from any speed the arm may have,
