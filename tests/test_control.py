@@ -127,7 +127,8 @@ def test_move_L_keeps_the_tool_on_the_straight_line():
 def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_limits():
     # The knots hold the tool's orientation as well as its position: rates that solve only the
     # translational rows of J were about 1 rad/s off, and the quintics between the knots then
-    # asked for some 300 rad/s² (the UR5e's limit here is 8).
+    # asked for some 300 rad/s²; with all six rows, 15–22 (held under 32, four times the 8 rad/s²
+    # the UR5e planned with when this was found; its limit is now 25).
     from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 
     st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
@@ -143,7 +144,7 @@ def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_
     central = (knots[2:] - knots[:-2]) / (2 * dt)
     np.testing.assert_allclose(rates[1:-1], central, atol=0.05)
     qdd = plan.trajectory.sample(0.001)[3]
-    assert np.abs(qdd).max() < 4 * max(drive.servo.limits.a_max)
+    assert np.abs(qdd).max() < 32.0
 
 
 def test_cartesian_impedance_settles_on_its_target():
