@@ -43,7 +43,7 @@ from .pick import ToolMoves, follow, pick_moving, solve_in_branch
 from .place import place
 from .run_report import RunResult, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
-from .stage import finish_plan, start_state
+from .stage import start_state
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
@@ -392,7 +392,6 @@ class ConveyorRun:
                     res, used = throw(tosses_for(st, target, ratio))
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
-            finish_plan(st)  # a lift handed on to a throw that found no plan
             if cfg.placement == "toss":
                 log.add(d.time, "place_instead", lot=lot.lot, reason=reason)
             # Dropped from above the belt's height: a joint move down to the rim from the belt

@@ -16,7 +16,7 @@ from wastesort.motion.trajectory import plan_joint_move
 from wastesort.toss.release import BinTarget
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
-from .stage import run_for
+from .stage import run_for, start_state
 from .throw import base_turned, toss_rotations, touches_pads
 
 
@@ -64,13 +64,15 @@ def place(
     open_s: float = 0.25,
     speed_fraction: float = SPEED_FRACTION,
 ) -> PlaceOutcome:
-    """Move the held item over `target`, open, and wait `open_s` for the pads to let go."""
+    """Move the held item over `target`, open, and wait `open_s` for the pads to let go. From a
+    moving arm (a lift handed on to a throw that found no plan) the move takes over its plan."""
     drive, d = station.drive, station.scene.data
-    q0 = drive.state.q(d)
+    q0, qd0, qdd0 = start_state(drive, d)
     pose = drop_pose(station, target, above_m, q0)
     if pose is None:
         return PlaceOutcome(False, "no reachable drop point over the bin")
-    move = plan_joint_move(q0, pose[0], drive.servo.limits, speed_fraction)
+    move = plan_joint_move(q0, pose[0], drive.servo.limits, speed_fraction, qd_start=qd0,
+                           qdd_start=qdd0)  # fmt: skip
     if not move.ok:
         return PlaceOutcome(False, move.reason)
     follow(station, move, settle_s=0.05)

@@ -143,14 +143,6 @@ def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q, np.zeros_like(q), np.zeros_like(q)
 
 
-def finish_plan(station) -> None:
-    """Step until the arm's running plan has ended (a lift handed on mid-way, say), so that a
-    move planned from the measured joints starts where the arm stands."""
-    drive, d = station.drive, station.scene.data
-    while drive.servo.planned(d.time) is not None:
-        station.step()
-
-
 def run_for(station, seconds: float) -> None:
     """Step `station` for `seconds` of simulated time."""
     for _ in range(round(seconds / station.scene.model.opt.timestep)):
