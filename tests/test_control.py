@@ -5,6 +5,7 @@ import pytest
 
 from wastesort import stations
 from wastesort.bench.motion import track_moves
+from wastesort.grasp.hand import robotiq_2f85
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.world.config_file import station_layout
 
@@ -77,6 +78,31 @@ def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     assert st.scene.model.opt.noslip_iterations > 0  # while the pads hold
     st.drive.gripper.open(d)
     assert st.scene.model.opt.noslip_iterations == 0
+
+
+@pytest.mark.parametrize("kind", ["drink_can", "plastic_bottle"])
+def test_pads_that_hit_an_item_at_speed_keep_hold_of_it(kind):
+    """From a preshape 2 cm wider than the item, as the run closes, the fingers reach it at
+    speed. Once both pads are on it they stay on it, at most a few steps without their grip,
+    and reach the grip force."""
+    st, X_ready, _ = _grip_scene(kind)
+    g, d = st.drive.gripper, st.scene.data
+    p_item = st.scene.p_W(0)
+    X_grasp = X_ready.copy()
+    X_grasp[:3, 3] = p_item + [0, 0, 0.02]
+    _move_tcp_to(st, X_grasp)
+    width = float(min(st.scene.items[0].extents[:2]))
+    g.preshape(d, 1.0 - (width + 0.02) / robotiq_2f85().max_stroke)
+    st.run(0.5)
+    g.close(25.0)
+    held = []
+    for _ in range(200):  # 0.4 s
+        st.run(st.scene.model.opt.timestep)
+        held.append(g.held_body(d, 5.0) is not None)
+    first = held.index(True)
+    assert first * st.scene.model.opt.timestep < 0.35
+    assert held[first:].count(False) <= 5
+    assert min(_mean_pad_forces(st, 0.05)) >= 20.0
 
 
 def test_empty_close_holds_nothing():

@@ -109,12 +109,14 @@ class Gripper:
             self._grip = self._sign * float(data.actuator_force[self.act])
             self.model.opt.noslip_iterations = HOLD_NOSLIP_ITERATIONS
         # Both pads on the item: integrate the force error into the actuator force, then command the
-        # position that makes the servo (gain·ctrl + b1·length + b2·velocity) push with it.
+        # position that makes the servo (gain·ctrl + b1·length + b2·velocity) push with it at
+        # rest. Its damping term is left in: cancelling it from the measured velocity, as the
+        # fingers bounced off an item they hit at speed, made the command swing between open and
+        # closed on alternate steps and let go of the item.
         err = self.target_force - min(fl, fr)
         self._grip = float(np.clip(self._grip + GRIP_GAIN * err * dt, 0.0, self._limit))
-        b1, b2 = self._bias
-        L, Ldot = data.actuator_length[self.act], data.actuator_velocity[self.act]
-        ctrl = (self._sign * self._grip - b1 * L - b2 * Ldot) / self._gain
+        b1 = self._bias[0]
+        ctrl = (self._sign * self._grip - b1 * data.actuator_length[self.act]) / self._gain
         data.ctrl[self.act] = np.clip(ctrl, lo, hi)
 
     def held_body(self, data: mujoco.MjData, min_force_n: float = 0.5) -> int | None:
