@@ -66,6 +66,27 @@ def test_a_pick_handed_on_mid_lift_returns_with_the_item_held_and_the_arm_still_
     assert drive.servo.planned(d.time) is not None and np.abs(qd).max() > 0.05  # still lifting
 
 
+def test_the_lift_begins_once_the_pads_grip_not_after_the_longest_dwell():
+    st, item, grasp, t_seen, v = _item_seen_on_the_belt(0)
+    drive, d = st.drive, st.scene.data
+    t = {}
+
+    def watch():
+        if drive.gripper.closing:
+            t.setdefault("close", d.time)
+            if drive.gripper.held_body(d, 0.5 * drive.gripper.target_force) is not None:
+                t.setdefault("grip", d.time)
+            if drive.state.X_WG(d)[2, 3] > t.setdefault("z", drive.state.X_WG(d)[2, 3]) + 0.01:
+                t.setdefault("up", d.time)
+
+    st.watchers.append(watch)
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v, close_s=1.0, handoff_m=0.04)
+    assert out.reached and out.held_body == st.scene.item_body[item], out.reason
+    assert t["grip"] - t["close"] < 0.4
+    # A cm up within 0.25 s of the grip (0.17 measured), not after the 1 s dwell.
+    assert t["grip"] < t["up"] < t["grip"] + 0.25
+
+
 def _item_seen_on_the_belt(seed):
     v = 0.2
     layout = station_layout("conveyor", belt_speed=v, feed_rate=0.0, items_on_belt=0, items=8)

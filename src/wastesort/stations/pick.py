@@ -14,13 +14,17 @@ from wastesort.grasp.hand import HandGeometry
 from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
 
-from .stage import run_for, start_state
+from .stage import run_for, run_until, start_state
 
 UNREACHABLE = "pre-grasp pose unreachable"
 NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
 PRE_GRASP_M = 0.10  # back along the approach, where the straight-in move starts
 FOREARM_CLIMB_M = 0.2  # how far above the elbow the wrist may stand
 SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper's choice)
+# The lift from a moving item waits for each pad to press this share of the grip force. After a
+# fixed dwell some lifts began before the pads reached the item (both touch 0.07–0.24 s after
+# the close command); waiting held 393 of 426 grasps against 391 of 435 (docs/BENCHMARKS.md).
+GRIP_READY = 0.5
 
 
 @dataclass(frozen=True)
@@ -216,8 +220,8 @@ def _carried_line(
 def _close_and_lift(
     station, force_n, lift_m, close_s, e_W, v_belt, tool, handoff_m=None
 ) -> PickOutcome:
-    """Close while keeping station over the item, then lift while braking to rest (or until
-    the tool is `handoff_m` up)."""
+    """Close while keeping station over the item until the pads grip it (at most `close_s`),
+    then lift while braking to rest (or until the tool is `handoff_m` up)."""
     drive, d = station.drive, station.scene.data
     q = (
         drive.servo.trajectory.at(drive.servo.trajectory.duration)[0]
@@ -229,8 +233,12 @@ def _close_and_lift(
     if not dwell.ok:
         return PickOutcome(True, None, dwell.reason)
     drive.gripper.close(force_n)
-    follow(station, dwell, settle_s=0.0)
-    q = dwell.trajectory.at(dwell.trajectory.duration)[0]
+    drive.servo.follow(dwell.trajectory, d.time)
+    gripped = run_until(
+        station, lambda: drive.gripper.held_body(d, GRIP_READY * force_n) is not None, close_s
+    )
+    # The lift starts from the dwell where it was cut: both move with the belt there.
+    q = dwell.trajectory.at(gripped)[0]
     X = drive.ik.fk(q)
     p_up = X[:3, 3] + [0, 0, lift_m]
     lift = _carried_line(drive, X[:3, 3], p_up, X[:3, :3], e_W, v_belt, q, tool, 0)

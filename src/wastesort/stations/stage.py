@@ -149,6 +149,16 @@ def run_for(station, seconds: float) -> None:
         station.step()
 
 
+def run_until(station, done, most_s: float) -> float:
+    """Step `station` until `done()` holds or `most_s` has passed; returns the time stepped."""
+    dt = station.scene.model.opt.timestep
+    for k in range(round(most_s / dt)):
+        if done():
+            return k * dt
+        station.step()
+    return round(most_s / dt) * dt
+
+
 def settle(station, speed_m_s: float = 0.005, most_s: float = 4.0, check_s: float = 0.1) -> float:
     """Step until every item moves slower than `speed_m_s` (a lying can may roll for seconds
     after it lands), or `most_s` has passed; returns the simulated time spent."""
