@@ -5,8 +5,10 @@ import json
 import subprocess
 import sys
 
+import mujoco
 import pytest
 
+from wastesort.bench.episodes import EpisodeBench, done_rows, settings
 from wastesort.stations.conveyor_run import RunConfig, run
 
 KEYS = (
@@ -116,6 +118,18 @@ def test_bench_run_resumes_without_redoing_episodes(tmp_path):
     per_grasp = sum(a["place"]["seconds_per_grasp_by_state"].values())
     assert row["grasps_attempted"] >= 1
     assert per_grasp * row["grasps_attempted"] == pytest.approx(row["sim_seconds"], abs=0.1)
+
+
+def test_bench_rows_from_another_install_are_not_resumed(tmp_path):
+    bench = EpisodeBench(episodes=1)
+    mine = settings(bench)
+    assert mine["versions"]["mujoco"] == mujoco.__version__
+    other = mine | {"versions": mine["versions"] | {"mujoco": "0.0.1"}}
+    out = tmp_path / "episodes.jsonl"
+    rows = [{"episode": 0, "placement": "toss", "settings": other},
+            {"episode": 0, "placement": "place", "settings": mine}]  # fmt: skip
+    out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert [r["placement"] for r in done_rows(out, bench)] == ["place"]
 
 
 def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, replace
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -42,17 +43,27 @@ class EpisodeBench:
         self.run.validate()
 
 
+# An episode is deterministic for its seed under one install; physics, IK and trajectories
+# move with these packages' versions, which the dependencies leave free. Rows resume, and
+# benches compare, only under the same ones.
+STACK = ("mujoco", "numpy", "scipy", "ruckig", "mink", "onnxruntime")
+
+
+def stack_versions() -> dict[str, str]:
+    return {name: version(name) for name in STACK}
+
+
 def _key(row: dict) -> tuple:
     return row["episode"], row["placement"]
 
 
 def settings(bench: EpisodeBench) -> dict:
     """What makes two benches' episodes the same, as it is written in each row (the VLM's
-    settings left out: the bench runs without one)."""
+    settings left out: the bench runs without one), with the stack's versions."""
     cfg = asdict(bench.run)
     for k in ("placement", "seed", "vlm"):
         cfg.pop(k)
-    return json.loads(json.dumps(cfg | {"bench_seed": bench.seed}))
+    return json.loads(json.dumps(cfg | {"bench_seed": bench.seed, "versions": stack_versions()}))
 
 
 def _one(cfg: RunConfig, episode: int, model: Path | None) -> dict:
@@ -117,7 +128,7 @@ def mean_ci95(values: list[float]) -> dict:
 def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
     out: dict = {"episodes": bench.episodes, "seed": bench.seed, "minutes": bench.run.minutes,
                  "masks": bench.run.masks, "belt_speed": bench.run.belt_speed,
-                 "feed_rate": bench.run.feed_rate}  # fmt: skip
+                 "feed_rate": bench.run.feed_rate, "versions": stack_versions()}  # fmt: skip
     for p in bench.placements:
         mine = [r for r in rows if r["placement"] == p]
         out[p] = {k: mean_ci95([r[k] for r in mine]) for k in MEASURES}
