@@ -73,9 +73,9 @@ class RunConfig:
     latency_s: float = 0.15  # simulated time from a look to acting on it
     window_x: tuple[float, float] = (-0.55, 0.35)  # where along the belt the arm picks, m
     max_tries: int = 2  # grasps per item before it is let pass
-    # Dwell over the item while the fingers close on it: from 2 cm wider than the grasp, the
-    # 2F-85 closes in about 0.14 s.
-    close_s: float = 0.2
+    # The longest the arm dwells over the item for the pads to grip it; it lifts as soon as
+    # they do. From 2 cm wider than the grasp both pads touch 0.07–0.24 s after the command.
+    close_s: float = 0.35
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
     # Twice the static picks' tool speed, and quicker to it: about 0.25 s a line.
     tool: ToolMoves = ToolMoves(0.5, 8.0, 200.0, 0.0)
