@@ -145,8 +145,7 @@ def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def run_for(station, seconds: float) -> None:
     """Step `station` for `seconds` of simulated time."""
-    for _ in range(round(seconds / station.scene.model.opt.timestep)):
-        station.step()
+    run_until(station, lambda: False, seconds)
 
 
 def run_until(station, done, most_s: float) -> float:
