@@ -159,7 +159,8 @@ def pick_moving(
     """Pick an item that rides the belt: `grasp` was planned on it as seen at `t_seen`. The arm
     meets it at the pre-grasp, arriving with the belt's velocity (the meeting time found by
     iteration on the joint move's duration), then goes down, closes and lifts in the
-    frame the belt carries, braking that frame to rest during the lift. With
+    frame the belt carries, braking that frame to rest during the lift. It lifts once the pads
+    grip (`GRIP_READY`), or after `close_s` if they never do. With
     `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way, so
     that `close_s` can be a fraction of a full stroke's time. With `handoff_m` it returns once
     the lift has raised the tool that far, the arm still lifting: the next move takes over
