@@ -75,7 +75,7 @@ def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
     the file and out of this bench's figures)."""
     if not out.is_file():
         return []
-    rows = []
+    rows, mine = [], settings(bench)
     for n, line in enumerate(out.read_text().splitlines(), 1):
         if not line.strip():
             continue
@@ -83,7 +83,7 @@ def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
             row = json.loads(line)
         except json.JSONDecodeError:
             raise ConfigError("out", f"{out}: line {n} is not JSON") from None
-        if row.get("settings") == settings(bench):
+        if row.get("settings") == mine:
             rows.append(row)
     return rows
 
@@ -103,9 +103,10 @@ def run_episodes(
     if progress:
         progress(len(have))
     out.parent.mkdir(parents=True, exist_ok=True)
+    mine = settings(bench)
     with out.open("a") as f:
         for row in in_pool(_one, jobs, workers):
-            row["settings"] = settings(bench)
+            row["settings"] = mine
             f.write(json.dumps(row) + "\n")
             f.flush()
             rows.append(row)

@@ -57,7 +57,7 @@ class Gripper:
         self._force = np.zeros(6)
         self._grip = None  # actuator force while both pads touch, None before
         self._gain = float(model.actuator_gainprm[self.act, 0])
-        self._bias = model.actuator_biasprm[self.act, 1:3].copy()
+        self._b_length = float(model.actuator_biasprm[self.act, 1])  # the servo's position term
         self._limit = float(np.abs(model.actuator_forcerange[self.act]).max())
         self._sign = float(np.sign(self.pads.closed_ctrl - self.pads.open_ctrl))  # closing force
 
@@ -115,8 +115,8 @@ class Gripper:
         # closed on alternate steps and let go of the item.
         err = self.target_force - min(fl, fr)
         self._grip = float(np.clip(self._grip + GRIP_GAIN * err * dt, 0.0, self._limit))
-        b1 = self._bias[0]
-        ctrl = (self._sign * self._grip - b1 * data.actuator_length[self.act]) / self._gain
+        L = data.actuator_length[self.act]
+        ctrl = (self._sign * self._grip - self._b_length * L) / self._gain
         data.ctrl[self.act] = np.clip(ctrl, lo, hi)
 
     def held_body(self, data: mujoco.MjData, min_force_n: float = 0.5) -> int | None:
