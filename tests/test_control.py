@@ -173,6 +173,23 @@ def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_
     assert np.abs(qdd).max() < 32.0
 
 
+def test_move_L_ends_without_a_sliver_of_a_segment():
+    # The run's down line lasts 0.3025 s: knots every 20 ms left a 2.5 ms quintic at its end,
+    # between IK solutions it could not join smoothly (256 rad/s² as the pads reached the item).
+    from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
+
+    st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
+    d, drive = st.scene.data, st.drive
+    X0 = drive.state.X_WG(d)
+    p0, R = X0[:3, 3], X0[:3, :3]
+    down = plan_line(p0, p0 - [0.0, 0.0, 0.1], R, R, 0.5, 8.0, 200.0)
+    assert down.duration % 0.02 < 0.005  # the case: a grid that misses the end by a sliver
+    plan = line_in_joint_space(drive.ik, carried(down, [1.0, 0.0, 0.0], 0.2), drive.state.q(d))
+    assert plan.ok, plan.reason
+    assert min(s.duration for s in plan.trajectory.segments) >= 0.01
+    assert np.abs(plan.trajectory.sample(0.001)[3]).max() < 60.0
+
+
 def test_cartesian_impedance_settles_on_its_target():
     from wastesort.motion.control import cartesian_impedance
 
