@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from wastesort.errors import ConfigError, WastesortError
@@ -77,3 +79,20 @@ def test_missing_or_broken_file(tmp_path):
     bad.write_text("belt_speed = = 1")
     with pytest.raises(WastesortError, match="bad.toml"):
         station_layout("conveyor", bad)
+
+
+@pytest.mark.parametrize("path", sorted(Path("docs/layouts").glob("*.toml")), ids=str)
+def test_shipped_layouts_load_and_keep_their_bins_off_the_belt(path):
+    import math
+
+    import numpy as np
+
+    layout = station_layout("conveyor", path)
+    y_lo, y_hi = layout.belt_near_y, layout.belt_near_y + layout.belt_width
+    for b in layout.bins:
+        yaw = math.atan2(b.y, b.x) if b.yaw_deg is None else math.radians(b.yaw_deg)
+        R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        corners = [R @ [sx * b.size[0] / 2, sy * b.size[1] / 2] + [b.x, b.y]
+                   for sx in (-1, 1) for sy in (-1, 1)]  # fmt: skip
+        ys = [c[1] for c in corners]
+        assert max(ys) < y_lo or min(ys) > y_hi, f"{b.bin} bin under the belt"

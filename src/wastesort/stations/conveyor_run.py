@@ -77,8 +77,9 @@ class RunConfig:
     # they do. From 2 cm wider than the grasp both pads touch 0.07–0.24 s after the command.
     close_s: float = 0.35
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
-    # Twice the static picks' tool speed, and quicker to it: about 0.25 s a line.
-    tool: ToolMoves = ToolMoves(0.5, 8.0, 200.0, 0.0)
+    # The UR5e datasheet's typical TCP speed, 1 m/s, reached at 16 m/s²: a 10 cm line in 0.2 s.
+    # Faster than 0.5 m/s at 8 m/s² by some 0.1 s a line, within the joint torques (BENCHMARKS).
+    tool: ToolMoves = ToolMoves(1.0, 16.0, 400.0, 0.0)
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     # What carries a track on between looks: the belt's speed (a median over many items), or
     # each item's own move between two looks, which a centre off by a cm in either skews.
