@@ -81,7 +81,10 @@ def test_missing_or_broken_file(tmp_path):
         station_layout("conveyor", bad)
 
 
-@pytest.mark.parametrize("path", sorted(Path("docs/layouts").glob("*.toml")), ids=str)
+LAYOUTS = sorted((Path(__file__).parents[1] / "docs" / "layouts").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", LAYOUTS, ids=lambda p: p.name)
 def test_shipped_layouts_load_and_keep_their_bins_off_the_belt(path):
     import math
 
@@ -96,3 +99,7 @@ def test_shipped_layouts_load_and_keep_their_bins_off_the_belt(path):
                    for sx in (-1, 1) for sy in (-1, 1)]  # fmt: skip
         ys = [c[1] for c in corners]
         assert max(ys) < y_lo or min(ys) > y_hi, f"{b.bin} bin under the belt"
+
+
+def test_the_layouts_folder_is_found():
+    assert len(LAYOUTS) >= 2

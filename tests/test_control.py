@@ -174,8 +174,8 @@ def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_
 
 
 def test_move_L_ends_without_a_sliver_of_a_segment():
-    # The run's down line lasts 0.3025 s: knots every 20 ms left a 2.5 ms quintic at its end,
-    # between IK solutions it could not join smoothly (256 rad/s² as the pads reached the item).
+    # A 10 cm descent at 0.5 m/s and 8 m/s² lasts 0.3025 s: knots every 20 ms left a 2.5 ms
+    # quintic at its end, between IK solutions it could not join smoothly (256 rad/s² there).
     from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 
     st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
