@@ -93,8 +93,8 @@ def test_shipped_layouts_load_and_keep_their_bins_off_the_belt(path):
     layout = station_layout("conveyor", path)
     y_lo, y_hi = layout.belt_near_y, layout.belt_near_y + layout.belt_width
     for b in layout.bins:
-        yaw = math.atan2(b.y, b.x) if b.yaw_deg is None else math.radians(b.yaw_deg)
-        R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        c, s = math.cos(b.yaw()), math.sin(b.yaw())  # as the conveyor stands it: facing the arm
+        R = np.array([[c, -s], [s, c]])
         corners = [R @ [sx * b.size[0] / 2, sy * b.size[1] / 2] + [b.x, b.y]
                    for sx in (-1, 1) for sy in (-1, 1)]  # fmt: skip
         ys = [c[1] for c in corners]

@@ -4,7 +4,6 @@ and the arm put at its home pose. Domain randomisation of looks and camera mount
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -55,12 +54,7 @@ def add_room(
 
 def add_floor_bin(spec: mujoco.MjSpec, name: str, b: BinPlacement, p_face_W=(0.0, 0.0)) -> BinSite:
     """A bin standing on the floor, turned to face p_face_W (the arm) unless its yaw is given."""
-    yaw = (
-        math.atan2(b.y - p_face_W[1], b.x - p_face_W[0])
-        if b.yaw_deg is None
-        else math.radians(b.yaw_deg)
-    )
-    return add_bin(spec.worldbody, name, parse_bin(b.bin), (b.x, b.y, 0.0), b.size, yaw)
+    return add_bin(spec.worldbody, name, parse_bin(b.bin), (b.x, b.y, 0.0), b.size, b.yaw(p_face_W))
 
 
 def add_station_camera(

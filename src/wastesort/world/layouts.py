@@ -43,6 +43,12 @@ class BinPlacement:
     size: tuple[float, float, float] = (0.4, 0.5, 0.35)
     yaw_deg: float | None = None  # None: turned to face the arm's base
 
+    def yaw(self, p_face_W=(0.0, 0.0)) -> float:
+        """Its yaw in W (rad): `yaw_deg`, or if that is None turned to face p_face_W (the arm)."""
+        if self.yaw_deg is not None:
+            return math.radians(self.yaw_deg)
+        return math.atan2(self.y - p_face_W[1], self.x - p_face_W[0])
+
     def validate(self, prefix: str) -> None:
         parse_bin(self.bin, f"{prefix}.bin")
         if len(self.size) != 3 or min(self.size) <= 0.05:
