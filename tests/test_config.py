@@ -97,7 +97,7 @@ def test_shipped_layouts_load_and_keep_their_bins_off_the_belt(path):
         R = np.array([[c, -s], [s, c]])
         corners = [R @ [sx * b.size[0] / 2, sy * b.size[1] / 2] + [b.x, b.y]
                    for sx in (-1, 1) for sy in (-1, 1)]  # fmt: skip
-        ys = [c[1] for c in corners]
+        ys = [corner[1] for corner in corners]
         assert max(ys) < y_lo or min(ys) > y_hi, f"{b.bin} bin under the belt"
 
 
