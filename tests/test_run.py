@@ -73,6 +73,21 @@ def test_the_run_writes_its_events_plots_and_summary(toss_run):
         assert (out / name).stat().st_size > 5000
 
 
+def test_each_close_logs_the_items_true_width_across_the_pads_against_the_planned_one(toss_run):
+    s, out = toss_run
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    closes = [e for e in events if e["event"] == "close" and "true_width_m" in e]
+    held = {e["lot"] for e in events if e["event"] == "grasped"}
+    assert closes and held
+    for e in closes:
+        # The seen points lie on the item, so the planned width is no wider than it, within
+        # the depth noise; an item held between the pads is not much wider than their stroke.
+        assert 0.0 < e["planned_width_m"] <= e["true_width_m"] + 0.005
+        if e["lot"] in held:
+            assert e["true_width_m"] < 0.10
+    assert s["pad_on_item_at_close"] == sum(e["pad_on_item"] for e in closes)
+
+
 def test_a_run_is_the_same_for_the_same_seed():
     cfg = RunConfig(minutes=0.15, masks="truth", seed=11, placement="place")
     a, b = run(cfg).summary, run(cfg).summary

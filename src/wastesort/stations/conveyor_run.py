@@ -266,11 +266,13 @@ class ConveyorRun:
         if move.ok:
             follow(self.st, move, settle_s=0.0)
 
-    def _watch_the_close(self, item: int, track: Track, e: np.ndarray, lot):
+    def _watch_the_close(self, item: int, track: Track, e: np.ndarray, lot, width: float):
         """A watcher that logs the close command as it goes out, with where the item really is
         against where the robot predicted it (ground truth, where the item is known): the
         intercept's aim error, and the offset from where the item was seen that a fixed-offset
-        method (the paper's) would have had to guess."""
+        method (the paper's) would have had to guess. And what a miss may come of: the item's
+        whole extent across the pads against the grasp's planned `width`, and whether a pad
+        already touches it as the fingers start to close (it came down on the item)."""
         g, sc = self.st.drive.gripper, self.st.scene
         logged = False
 
@@ -286,6 +288,14 @@ class ConveyorRun:
                     "lead_s": round(t - track.t_seen, 3),
                     "needed_offset_m": round(float((p - track.p_W) @ e), 4),
                     "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
+                }
+                R_WT = self.st.drive.state.X_WG(sc.data)[:3, :3]
+                closing_W = R_WT @ np.asarray(self.hand.closing_in_tcp)
+                _, _, on_left, on_right = g.pad_forces(sc.data)
+                aim |= {
+                    "planned_width_m": round(width, 4),
+                    "true_width_m": round(float(np.ptp(sc.item_vertices_W(item) @ closing_W)), 4),
+                    "pad_on_item": bool(sc.item_body[item] in on_left | on_right),
                 }
             self.log.add(t, "close", lot=None if lot is None else lot.lot, **aim)
 
@@ -341,7 +351,7 @@ class ConveyorRun:
         stats["grasps_attempted"] += 1
         if lot is not None:
             lot.grasps += 1
-        watch_close = self._watch_the_close(item, track, e, lot)
+        watch_close = self._watch_the_close(item, track, e, lot, grasp.width)
         out = pick_moving(st, grasp, self.hand, track.t_seen, v_along, e, cfg.grip_n,
                           lift_m=LIFT_M, close_s=cfg.close_s, speed_fraction=cfg.speed_fraction,
                           preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool,
@@ -431,6 +441,9 @@ class ConveyorRun:
         summary = summarize(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
                             self.speed, self.st.drive.servo.demand)  # fmt: skip
         summary |= cycle_times(self.log.events)
+        summary["pad_on_item_at_close"] = sum(
+            e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
+        )
         summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time))
         m, d = self.st.scene.model, self.d
         bins = []
