@@ -280,24 +280,22 @@ class ConveyorRun:
             nonlocal logged
             if logged or not g.closing:
                 return
-            t, aim, logged = float(sc.data.time), {}, True
+            t, books, logged = float(sc.data.time), {}, True
             if item >= 0:
                 p = sc.p_W(item)
-                aim = {
+                R_WT = self.st.drive.state.X_WG(sc.data)[:3, :3]
+                closing_W = R_WT @ np.asarray(self.hand.closing_in_tcp)
+                _, _, on_left, on_right = g.pad_forces(sc.data)
+                books = {
                     "belt_speed": round(self.speed, 4),
                     "lead_s": round(t - track.t_seen, 3),
                     "needed_offset_m": round(float((p - track.p_W) @ e), 4),
                     "aim_error_m": round(float((p - track.at(t, self.speed)) @ e), 4),
-                }
-                R_WT = self.st.drive.state.X_WG(sc.data)[:3, :3]
-                closing_W = R_WT @ np.asarray(self.hand.closing_in_tcp)
-                _, _, on_left, on_right = g.pad_forces(sc.data)
-                aim |= {
                     "planned_width_m": round(width, 4),
                     "true_width_m": round(float(np.ptp(sc.item_vertices_W(item) @ closing_W)), 4),
                     "pad_on_item": bool(sc.item_body[item] in on_left | on_right),
                 }
-            self.log.add(t, "close", lot=None if lot is None else lot.lot, **aim)
+            self.log.add(t, "close", lot=None if lot is None else lot.lot, **books)
 
         self.st.watchers.append(watch)
         return watch
