@@ -19,6 +19,10 @@ KEYS = (
 )  # fmt: skip
 
 
+def jsonl(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
 def wastesort(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "wastesort.cli", *args], capture_output=True,
                           text=True, cwd=cwd)  # fmt: skip
@@ -45,7 +49,7 @@ def test_the_run_sorts_items_off_the_moving_belt_and_its_books_add_up(toss_run):
     per_hour = 3600 * s["landed_correct"] / s["sim_seconds"]
     assert s["sorted_per_hour"] == pytest.approx(per_hour, 0.01)
     assert abs(s["belt_speed_estimate"] - 0.2) < 0.02  # two looks a second apart, then refined
-    lots = [json.loads(line) for line in (out / "lots.jsonl").read_text().splitlines()]
+    lots = jsonl(out / "lots.jsonl")
     for lot in lots:
         if lot["fate"] == "sorted":
             assert lot["landed_in"] == f"bin_{lot['bin']}"
@@ -62,7 +66,7 @@ def test_the_runs_time_budget_adds_up_to_its_length(toss_run):
 
 def test_the_run_writes_its_events_plots_and_summary(toss_run):
     s, out = toss_run
-    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    events = jsonl(out / "events.jsonl")
     kinds = {e["event"] for e in events}
     assert {"belt_speed", "reach", "grasped", "released"} <= kinds
     assert [e["t"] for e in events if e["event"] == "reach"] == sorted(
@@ -75,7 +79,7 @@ def test_the_run_writes_its_events_plots_and_summary(toss_run):
 
 def test_each_close_logs_the_items_true_width_across_the_pads_against_the_planned_one(toss_run):
     s, out = toss_run
-    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    events = jsonl(out / "events.jsonl")
     closes = [e for e in events if e["event"] == "close" and "true_width_m" in e]
     held = {e["lot"] for e in events if e["event"] == "grasped"}
     assert closes and held
