@@ -76,6 +76,26 @@ def test_full_speed_moves_over_the_belt_stay_within_the_ur5e_torques(station):
     assert max(fast_peaks) > 1.0, fast_peaks
 
 
+def test_each_joint_is_limited_by_what_its_own_torque_allows(station):
+    """The acceleration limits are per joint: the base, which holds no weight, at 40 rad/s² needs
+    about as much of its torque as the shoulder at 25; at twice its limit it needs more than it
+    has. So one shared limit would leave the base idle or overload it."""
+    drive, d = station.drive, station.scene.data
+    limits = drive.servo.limits
+    check = TorqueCheck(station.scene.model, drive.state, limits, payload_kg=0.5)
+    a, twice = np.array(limits.a_max), np.array([2.0, 1, 1, 1, 1, 1])
+    base_fast = dataclasses.replace(limits, a_max=tuple(a * twice),
+                                    j_max=tuple(np.array(limits.j_max) * twice))  # fmt: skip
+    q = _pre_grasps(station, 16, seed=5)
+    peak = np.max([check.peak_ratio(d, plan_joint_move(q0, q1, limits).trajectory)
+                   for q0, q1 in zip(q[::2], q[1::2])], axis=0)  # fmt: skip
+    fast = np.max([check.peak_ratio(d, plan_joint_move(q0, q1, base_fast).trajectory)
+                   for q0, q1 in zip(q[::2], q[1::2])], axis=0)  # fmt: skip
+    assert a[0] > a[1]
+    assert 0.5 < peak[0] < 0.85 and peak[1] < 0.85, peak
+    assert fast[0] > 1.0, fast
+
+
 def test_the_servo_counts_the_time_a_plan_asks_beyond_the_torques(station):
     drive, d = station.drive, station.scene.data
     q0, q1 = _pre_grasps(station, 2, seed=7)

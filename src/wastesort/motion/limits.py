@@ -141,17 +141,22 @@ TWO_PI = 2.0 * math.pi
 # to ±180° (it would hit the upper arm beyond), so we do too. Speed: UR5e datasheet, base and
 # shoulder and elbow 180 °/s, wrists 180 °/s. Torque: UR5e datasheet, size-3 joints (base,
 # shoulder, elbow) 150 N·m, size-1 joints (wrists) 28 N·m. Acceleration and jerk: UR publishes
-# none; its joints are limited by torque, and what a torque gives depends on the pose. 25 rad/s²
-# and 500 rad/s³ are the most for which full-speed moves over the conveyor with a 0.5 kg item in
-# the hand stay within the torques, by inverse dynamics (`motion/torque.py`,
-# tests/test_torque.py): the shoulder needs up to 0.89 of its 150 N·m there, 1.0 at 30 rad/s².
+# none; its joints are limited by torque, and what a torque gives depends on the pose and on the
+# joint. Ours are set per joint by inverse dynamics (`motion/torque.py`, tests/test_torque.py):
+# full-speed moves between pick poses over the conveyor, 0.5 kg in the hand. The shoulder holds
+# the arm's weight and needs up to 0.8 of its 150 N·m at 25 rad/s², and the elbow's
+# acceleration loads it too: both stay at 25. The base holds no weight: 0.75 of its torque at
+# 40 rad/s² (1.0 at 50). The wrists turn little more than their motors' rotors (0.1 kg·m² of
+# armature): at 80 rad/s² they need at most 0.36 of their 28 N·m. Each jerk limit is the
+# acceleration's × 20 /s, as 500 rad/s³ was to 25 rad/s² before.
+UR5E_ACCELERATION = (40.0, 25.0, 25.0, 80.0, 80.0, 80.0)
 UR5E = JointLimits(
     robot="ur5e",
     q_min=(-TWO_PI, -TWO_PI, -math.pi, -TWO_PI, -TWO_PI, -TWO_PI),
     q_max=(TWO_PI, TWO_PI, math.pi, TWO_PI, TWO_PI, TWO_PI),
     v_max=_deg(180, 180, 180, 180, 180, 180),
-    a_max=(25.0,) * 6,
-    j_max=(500.0,) * 6,
+    a_max=UR5E_ACCELERATION,
+    j_max=tuple(20.0 * a for a in UR5E_ACCELERATION),
     tau_max=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
 )
 

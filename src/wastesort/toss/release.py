@@ -38,8 +38,8 @@ class TossLimits:
     open_delay_s: float = 0.012
     margin_s: float = 0.02  # cruise kept after the release, for a late release
     # The arc's stop after that brakes as a move at this fraction of full speed would (a·f²,
-    # j·f³: 8 rad/s² of the UR5e's 25). At the full limits the hand slowed faster than the
-    # item fell out of the open pads, and a pad caught it (docs/BENCHMARKS.md, the main job).
+    # j·f³: 8 rad/s² of the UR5e shoulder's 25). At the full limits the hand slowed faster than
+    # the item fell out of the open pads, and a pad caught it (docs/BENCHMARKS.md, the main job).
     stop_fraction: float = 0.57
     # Where the tool can go, pointing down: a ball about a point below the shoulder (the wrist
     # sits above the TCP), in W; the default is no bound.
