@@ -23,6 +23,21 @@ def test_belt_speed_from_two_looks_shrugs_off_a_stranger():
         estimate_belt_speed(p0, p1, 0.0)
 
 
+def test_belt_speed_is_the_move_most_items_agree_on():
+    """Seed 7025's first two looks, 1 s apart (the shipped detector's centres, in W): items on a
+    line along the belt, one just fed and still falling. Matched by the smallest cross-belt
+    offset alone, two of the four pairs joined an item with the next one on its line, and the
+    median said 0.32 m/s for the belt's 0.20; a run on that never held an item."""
+    p0 = np.array([[0.286, 0.454, 0.79], [-0.555, 0.315, 0.81], [0.059, 0.283, 0.797],
+                   [-0.369, 0.304, 0.788]])  # fmt: skip
+    p1 = np.array([[-0.591, 0.328, 0.784], [0.485, 0.454, 0.79], [0.257, 0.282, 0.78],
+                   [-0.117, 0.31, 0.979], [0.073, 0.309, 0.775],
+                   [-0.363, 0.328, 0.815]])  # fmt: skip
+    est = estimate_belt_speed(p0, p1, 1.0)
+    assert est.speed == pytest.approx(0.2, abs=0.005), est
+    assert est.pairs == 3
+
+
 def test_intercept_meets_the_item_where_it_will_be():
     track = Track(np.array([-0.6, 0.45, 0.8]), t_seen=10.0)
     reach = lambda p: 0.5 + 0.8 * np.linalg.norm(p[:2] - [0.0, 0.45])  # noqa: E731

@@ -2,9 +2,12 @@
 the arm can meet it.
 
 Speed (seed 001): detect the items in two frames Δt ≥ 1 s apart; an item seen at p₀ and again
-at p₁ moved p₁ − p₀ = v Δt along the belt. Pairs are matched greedily by the smallest cross-belt
-offset among the forward moves the belt could have made, and v is the median of their along-belt
-moves over Δt, so one wrong pair does not bend it.
+at p₁ moved p₁ − p₀ = v Δt along the belt. The belt moves every item on it by the same amount,
+so the move is the one most items agree on: among the forward moves the belt could have made,
+the move with the most items in its agreement. Pairs are then matched greedily by the smallest
+cross-belt offset among the moves that agree, and v is the median of their along-belt moves
+over Δt. Matched by offset alone, an item can pair with the next one on its line along the belt
+(seed 7025: two of four pairs, 0.32 m/s for 0.20).
 
 Intercept: the arm needs T(p) seconds to reach a grasp at p; the item at p₀ (seen at t₀) is at
 p(t) = p₀ + v (t − t₀) e_belt. The meeting time solves t = t_now + T(p(t)), found by fixed-point
@@ -38,6 +41,7 @@ def estimate_belt_speed(
     along_W=(1.0, 0.0, 0.0),
     max_speed: float = 2.0,
     max_cross_m: float = 0.03,
+    agree_m: float = 0.03,
 ) -> BeltEstimate | None:
     """Belt speed from item centres seen at two times dt apart; None if no item matches."""
     if not dt > 0:
@@ -53,9 +57,12 @@ def estimate_belt_speed(
     off = d - along[..., None] * e
     cross = np.linalg.norm(off[..., :2], axis=-1)
     ok = (along >= -0.01) & (along <= max_speed * dt) & (cross <= max_cross_m)
-    pairs = greedy_pairs(np.where(ok, cross, np.inf))
-    if not pairs:
+    if not ok.any():
         return None
+    agree = ok[..., None] & (np.abs(along[..., None] - along[ok]) <= agree_m)  # (i, j, k)
+    support = agree.any(axis=1).sum(axis=0)  # for each candidate move k, the items that agree
+    move = along[ok][np.argmax(support)]
+    pairs = greedy_pairs(np.where(ok & (np.abs(along - move) <= agree_m), cross, np.inf))
     moves = [along[i, j] for i, j in pairs]
     return BeltEstimate(float(np.median(moves)) / dt, len(moves), dt, tuple(pairs))
 
