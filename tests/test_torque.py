@@ -76,23 +76,44 @@ def test_full_speed_moves_over_the_belt_stay_within_the_ur5e_torques(station):
     assert max(fast_peaks) > 1.0, fast_peaks
 
 
+def _out_over_the_bins(st) -> list[np.ndarray]:
+    """Joints with the tool pointing down 0.75–0.85 m from the base, at the belt's height and
+    0.1 m above it, all round the arm: where a place lets go over a bin, the arm at full reach."""
+    ready, out = np.asarray(st.layout.arm_ready, float), []
+    for r in (0.75, 0.85):
+        for bearing in np.radians([-150, -100, -60]):
+            for dz in (0.0, 0.1):
+                c, s = np.cos(bearing), np.sin(bearing)
+                X = np.eye(4)
+                X[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1, -1])
+                X[:3, 3] = [r * c, r * s, st.belt.top_z + dz]
+                ik = solve_in_branch(st.drive, X, ready, ready)
+                if ik is not None:
+                    out.append(ik.q)
+    return out
+
+
 def test_each_joint_is_limited_by_what_its_own_torque_allows(station):
-    """The acceleration limits are per joint: the base, which holds no weight, at 40 rad/s² needs
-    about as much of its torque as the shoulder at 25; at twice its limit it needs more than it
-    has. So one shared limit would leave the base idle or overload it."""
+    """The acceleration limits are per joint. The base holds no weight, so it may accelerate
+    faster than the shoulder, but its inertia grows with the reach: from pick poses out to full
+    reach over a bin, holding 0.5 kg, its limit asks for more than 0.6 of its torque and less
+    than 0.9 (0.82; the shoulder 0.80 at its own); at twice its limit, more than it has."""
     drive, d = station.drive, station.scene.data
     limits = drive.servo.limits
     check = TorqueCheck(station.scene.model, drive.state, limits, payload_kg=0.5)
-    a, twice = np.array(limits.a_max), np.array([2.0, 1, 1, 1, 1, 1])
-    base_fast = dataclasses.replace(limits, a_max=tuple(a * twice),
+    twice = np.array([2.0, 1, 1, 1, 1, 1])
+    base_fast = dataclasses.replace(limits, a_max=tuple(np.array(limits.a_max) * twice),
                                     j_max=tuple(np.array(limits.j_max) * twice))  # fmt: skip
-    q = _pre_grasps(station, 16, seed=5)
-    peak = np.max([check.peak_ratio(d, plan_joint_move(q0, q1, limits).trajectory)
-                   for q0, q1 in zip(q[::2], q[1::2])], axis=0)  # fmt: skip
-    fast = np.max([check.peak_ratio(d, plan_joint_move(q0, q1, base_fast).trajectory)
-                   for q0, q1 in zip(q[::2], q[1::2])], axis=0)  # fmt: skip
-    assert a[0] > a[1]
-    assert 0.5 < peak[0] < 0.85 and peak[1] < 0.85, peak
+    near, far = _pre_grasps(station, 8, seed=5), _out_over_the_bins(station)
+    assert len(far) >= 4
+
+    def peak(lim) -> np.ndarray:
+        moves = [plan_joint_move(q0, q1, lim) for q0 in near for q1 in far]
+        return np.max([check.peak_ratio(d, m.trajectory) for m in moves], axis=0)
+
+    at_limit, fast = peak(limits), peak(base_fast)
+    assert limits.a_max[0] > limits.a_max[1]
+    assert 0.6 < at_limit[0] < 0.9 and at_limit[1] < 1.0, at_limit
     assert fast[0] > 1.0, fast
 
 
