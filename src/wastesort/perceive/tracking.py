@@ -3,11 +3,11 @@ the arm can meet it.
 
 Speed (seed 001): detect the items in two frames Δt ≥ 1 s apart; an item seen at p₀ and again
 at p₁ moved p₁ − p₀ = v Δt along the belt. The belt moves every item on it by the same amount,
-so the move is the one most items agree on: among the forward moves the belt could have made,
-the move with the most items in its agreement. Pairs are then matched greedily by the smallest
-cross-belt offset among the moves that agree, and v is the median of their along-belt moves
-over Δt. Matched by offset alone, an item can pair with the next one on its line along the belt
-(seed 7025: two of four pairs, 0.32 m/s for 0.20).
+so its move is the one most items agree on: of the forward moves the belt could have made from
+one item to another, the one that the most items have a move within 3 cm of. Pairs are then
+matched greedily by the smallest cross-belt offset among the moves that agree with it, and v is
+the median of their along-belt moves over Δt. Matched by offset alone, an item can pair with
+the next one on its line along the belt (seed 7025: two of four pairs, 0.32 m/s for 0.20).
 
 Intercept: the arm needs T(p) seconds to reach a grasp at p; the item at p₀ (seen at t₀) is at
 p(t) = p₀ + v (t − t₀) e_belt. The meeting time solves t = t_now + T(p(t)), found by fixed-point
