@@ -20,21 +20,28 @@ def station():
     return stations.build("conveyor", layout, seed=0)
 
 
+def _tool_down(st, yaw: float, p_W) -> np.ndarray | None:
+    """The arm's joints (in its ready pose's branch) with the tool pointing down at p_W, turned
+    `yaw` about the vertical; None where IK finds none."""
+    c, s, ready = np.cos(yaw), np.sin(yaw), np.asarray(st.layout.arm_ready, float)
+    X = np.eye(4)
+    X[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
+    X[:3, 3] = p_W
+    ik = solve_in_branch(st.drive, X, ready, ready)
+    return None if ik is None else ik.q
+
+
 def _pre_grasps(st, n: int, seed: int) -> list[np.ndarray]:
     """Joints with the tool pointing down over the belt's pick window, at random headings and
     heights: where the main job's moves start and end."""
-    rng, ready = np.random.default_rng(seed), np.asarray(st.layout.arm_ready, float)
-    out = []
+    rng, out = np.random.default_rng(seed), []
     while len(out) < n:
         yaw = rng.uniform(-np.pi, np.pi)
-        c, s = np.cos(yaw), np.sin(yaw)
-        X = np.eye(4)
-        X[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
-        X[:3, 3] = [rng.uniform(-0.55, 0.35), st.belt.y_center + rng.uniform(-0.2, 0.2),
-                    st.belt.top_z + rng.uniform(0.1, 0.3)]  # fmt: skip
-        ik = solve_in_branch(st.drive, X, ready, ready)
-        if ik is not None:
-            out.append(ik.q)
+        p_W = [rng.uniform(-0.55, 0.35), st.belt.y_center + rng.uniform(-0.2, 0.2),
+               st.belt.top_z + rng.uniform(0.1, 0.3)]  # fmt: skip
+        q = _tool_down(st, yaw, p_W)
+        if q is not None:
+            out.append(q)
     return out
 
 
@@ -79,18 +86,10 @@ def test_full_speed_moves_over_the_belt_stay_within_the_ur5e_torques(station):
 def _out_over_the_bins(st) -> list[np.ndarray]:
     """Joints with the tool pointing down 0.75–0.85 m from the base, at the belt's height and
     0.1 m above it, all round the arm: where a place lets go over a bin, the arm at full reach."""
-    ready, out = np.asarray(st.layout.arm_ready, float), []
-    for r in (0.75, 0.85):
-        for bearing in np.radians([-150, -100, -60]):
-            for dz in (0.0, 0.1):
-                c, s = np.cos(bearing), np.sin(bearing)
-                X = np.eye(4)
-                X[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1, -1])
-                X[:3, 3] = [r * c, r * s, st.belt.top_z + dz]
-                ik = solve_in_branch(st.drive, X, ready, ready)
-                if ik is not None:
-                    out.append(ik.q)
-    return out
+    poses = [_tool_down(st, b, [r * np.cos(b), r * np.sin(b), st.belt.top_z + dz])
+             for r in (0.75, 0.85) for b in np.radians([-150, -100, -60])
+             for dz in (0.0, 0.1)]  # fmt: skip
+    return [q for q in poses if q is not None]
 
 
 def test_each_joint_is_limited_by_what_its_own_torque_allows(station):
