@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from wastesort import stations
+from wastesort.errors import ConfigError
+from wastesort.motion.limits import InertiaBudget
 from wastesort.motion.torque import TorqueCheck
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.stations.pick import solve_in_branch
@@ -114,6 +116,37 @@ def test_each_joint_is_limited_by_what_its_own_torque_allows(station):
     assert limits.a_max[0] > limits.a_max[1]
     assert 0.6 < at_limit[0] < 0.9 and at_limit[1] < 1.0, at_limit
     assert fast[0] > 1.0, fast
+
+
+def test_the_base_accelerates_as_fast_as_its_torque_allows_at_each_pose(station):
+    """The base's inertia over the belt is a quarter to three quarters of what it is at full
+    reach, and its acceleration limit follows it (`PoseLimits`): between pick poses some moves
+    may accelerate it faster than the box limit, and every move, near or out over a bin, holding
+    0.5 kg, needs less than 0.9 of its torque. With the limit's cap everywhere the moves out to
+    full reach would need more than the base has."""
+    drive, d = station.drive, station.scene.data
+    box = drive.servo.limits
+    check = TorqueCheck(station.scene.model, drive.state, box, payload_kg=0.5)
+    near, far = _pre_grasps(station, 8, seed=5), _out_over_the_bins(station)
+    moves = list(zip(near[::2], near[1::2])) + [(q0, q1) for q0 in near for q1 in far]
+    cap = drive.pose_limits.budget.a_max_cap
+    jerk = cap * box.j_max[0] / box.a_max[0]
+    capped = dataclasses.replace(box, a_max=(cap, *box.a_max[1:]), j_max=(jerk, *box.j_max[1:]))
+    a_near = [drive.limits_for(q0, q1).a_max[0] for q0, q1 in moves[:4]]
+    peaks = [check.peak_ratio(d, plan_joint_move(q0, q1, drive.limits_for(q0, q1)).trajectory)[0]
+             for q0, q1 in moves]  # fmt: skip
+    far_at_cap = [check.peak_ratio(d, plan_joint_move(q0, q1, capped).trajectory)[0]
+                  for q0, q1 in moves[4:]]  # fmt: skip
+    assert max(a_near) > 1.5 * box.a_max[0], a_near
+    assert max(peaks) < 0.9, max(peaks)
+    assert max(far_at_cap) > 1.0, max(far_at_cap)
+
+
+def test_a_budget_outside_its_range_is_refused():
+    with pytest.raises(ConfigError, match="torque_fraction"):
+        InertiaBudget(joint=0, torque_fraction=1.2, a_max_cap=60.0, payload_kg=0.5)
+    with pytest.raises(ConfigError, match="a_max_cap"):
+        InertiaBudget(joint=0, torque_fraction=0.85, a_max_cap=0.0, payload_kg=0.5)
 
 
 def test_the_servo_counts_the_time_a_plan_asks_beyond_the_torques(station):

@@ -104,6 +104,25 @@ class JointLimits:
         return reason
 
 
+@dataclass(frozen=True)
+class InertiaBudget:
+    """A joint whose acceleration limit follows the pose (`motion/torque.py: PoseLimits`): per
+    move, `torque_fraction` of its τ_max over the largest inertia it turns with `payload_kg` in
+    the hand, at most `a_max_cap`. The rest of the torque is for the coupling and velocity terms
+    and the servo's corrections."""
+
+    joint: int
+    torque_fraction: float
+    a_max_cap: float
+    payload_kg: float
+
+    def __post_init__(self):
+        if not 0.0 < self.torque_fraction <= 1.0:
+            raise ConfigError("torque_fraction", f"{self.torque_fraction} not in (0, 1]")
+        if not self.a_max_cap > 0.0:
+            raise ConfigError("a_max_cap", f"{self.a_max_cap} must be > 0")
+
+
 def speed_fraction_reason(speed_fraction) -> str | None:
     """Why `speed_fraction` is not a number in (0, 1], or None if it is."""
     try:
@@ -162,6 +181,11 @@ UR5E = JointLimits(
     tau_max=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
 )
 
+# The UR5e's base turns 1.0–3.2 kg·m² with the arm over the belt and 4.2 at full reach over a
+# bin, holding the heaviest item (a 0.49 kg glass bottle): its box limit above is what full reach
+# allows, and a move that stays nearer may ask for more, up to 0.85 of the 150 N·m.
+UR5E_BASE_BUDGET = InertiaBudget(joint=0, torque_fraction=0.85, a_max_cap=60.0, payload_kg=0.5)
+
 # Franka Emika Panda: Franka Control Interface documentation, "Robot and interface
 # specifications" (joint space limits for q, q̇, q̈, q⃛ and τ).
 PANDA = JointLimits(
@@ -187,3 +211,4 @@ IIWA14 = JointLimits(
 )
 
 LIMITS = {"ur5e": UR5E, "panda": PANDA, "iiwa14": IIWA14}
+INERTIA_BUDGETS = {"ur5e": UR5E_BASE_BUDGET}

@@ -114,12 +114,12 @@ def arc_trajectory(
 ):
     """(the joint trajectory from (q0, qd0, qdd0): to the release state, on at q̇_R for the
     margin, the stop; the time of the release state), or why there is none."""
-    out = plan_joint_move(q0, q_R, drive.servo.limits, speed_fraction, qd_start=qd0,
+    out = plan_joint_move(q0, q_R, drive.limits_for(q0, q_R), speed_fraction, qd_start=qd0,
                           qd_goal=qd_R, qdd_start=qdd0)  # fmt: skip
     if not out.ok:
         return out.reason
     q_on = q_R + qd_R * limits.margin_s
-    braking = drive.servo.limits.scaled(speed_fraction).gentler(limits.stop_fraction)
+    braking = drive.limits_for(q_R, q_on).scaled(speed_fraction).gentler(limits.stop_fraction)
     stop = plan_stop(q_on, qd_R, braking)
     if not stop.ok:
         return stop.reason
@@ -180,7 +180,7 @@ def _round_trip_s(drive, q_ready, q_R, qd_R, limits: TossLimits, speed_fraction:
         return None
     trajectory, _ = arc
     q_stop = trajectory.at(trajectory.duration)[0]
-    back = plan_joint_move(q_stop, q_ready, drive.servo.limits, speed_fraction)
+    back = plan_joint_move(q_stop, q_ready, drive.limits_for(q_stop, q_ready), speed_fraction)
     return trajectory.duration + back.trajectory.duration if back.ok else None
 
 

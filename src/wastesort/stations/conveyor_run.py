@@ -261,7 +261,8 @@ class ConveyorRun:
         q, qd, qdd = start_state(drive, d)
         if self.q_watch is None or np.abs(q - self.q_watch).max() < 0.05:
             return
-        move = plan_joint_move(q, self.q_watch, drive.servo.limits, self.cfg.speed_fraction,
+        limits = drive.limits_for(q, self.q_watch)
+        move = plan_joint_move(q, self.q_watch, limits, self.cfg.speed_fraction,
                                qd_start=qd, qdd_start=qdd)  # fmt: skip
         if move.ok:
             follow(self.st, move, settle_s=0.0)

@@ -123,7 +123,7 @@ def pick(
     if best is None:
         return PickOutcome(False, None, UNREACHABLE)
     X, ik = best
-    move = plan_joint_move(q0, ik.q, drive.servo.limits, SPEED_FRACTION)
+    move = plan_joint_move(q0, ik.q, drive.limits_for(q0, ik.q), SPEED_FRACTION)
     if not move.ok:
         return PickOutcome(False, None, move.reason)
     follow(station, move)
@@ -187,7 +187,7 @@ def pick_moving(
         if not down.ok:
             return PickOutcome(False, None, down.reason)
         q_pre, qd_pre = down.trajectory.at(0.0)[:2]
-        plan = plan_joint_move(q0, q_pre, drive.servo.limits, speed_fraction, qd_start=qd0,
+        plan = plan_joint_move(q0, q_pre, drive.limits_for(q0, q_pre), speed_fraction, qd_start=qd0,
                                qd_goal=qd_pre, min_duration=t_meet - d.time,
                                qdd_start=qdd0)  # fmt: skip
         if not plan.ok:

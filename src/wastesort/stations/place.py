@@ -71,7 +71,7 @@ def place(
     pose = drop_pose(station, target, above_m, q0)
     if pose is None:
         return PlaceOutcome(False, "no reachable drop point over the bin")
-    move = plan_joint_move(q0, pose[0], drive.servo.limits, speed_fraction, qd_start=qd0,
+    move = plan_joint_move(q0, pose[0], drive.limits_for(q0, pose[0]), speed_fraction, qd_start=qd0,
                            qdd_start=qdd0)  # fmt: skip
     if not move.ok:
         return PlaceOutcome(False, move.reason)

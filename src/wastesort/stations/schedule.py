@@ -45,7 +45,8 @@ def time_to_reach(station, hand, grasp: Grasp, track: Track, speed_fraction: flo
         best = pre_grasp(drive, hand, X_WG, q0, station.layout.arm_ready)
         if best is None:
             return None
-        move = plan_joint_move(q0, best[1].q, drive.servo.limits, speed_fraction, qd_start=qd0,
+        q1 = best[1].q
+        move = plan_joint_move(q0, q1, drive.limits_for(q0, q1), speed_fraction, qd_start=qd0,
                                qdd_start=qdd0)  # fmt: skip
         return move.trajectory.duration if move.ok else None
 

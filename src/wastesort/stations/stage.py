@@ -12,7 +12,8 @@ import numpy as np
 from wastesort.motion.control import ArmState, JointServo
 from wastesort.motion.gripper import Gripper
 from wastesort.motion.ik import ArmIK, arm_model
-from wastesort.motion.limits import LIMITS
+from wastesort.motion.limits import INERTIA_BUDGETS, LIMITS, JointLimits
+from wastesort.motion.torque import PoseLimits
 from wastesort.world.layouts import BinPlacement, CameraSettings
 from wastesort.world.parts import BinSite, add_bin, add_camera, add_floor, add_lights
 from wastesort.world.robots import ArmUnit
@@ -100,7 +101,14 @@ class ArmDrive:
     servo: JointServo
     gripper: Gripper
     ik: ArmIK
+    pose_limits: PoseLimits | None = None  # where a joint's acceleration follows the pose
     enabled: bool = True  # off while another controller (the whole-body one) writes the torques
+
+    def limits_for(self, q_start, q_goal) -> JointLimits:
+        """The limits to plan a move from q_start to q_goal under."""
+        if self.pose_limits is None:
+            return self.servo.limits
+        return self.pose_limits.for_move(q_start, q_goal)
 
     def step(self, data: mujoco.MjData) -> None:
         if self.enabled:
@@ -124,7 +132,12 @@ def drive_arm(
     gripper.open(scene.data)
     ik_model, ik_unit = arm_model(attach, mount_pos, mount_quat)
     servo = JointServo(state, limits, np.asarray(q_ready, float))
-    return ArmDrive(unit, state, servo, gripper, ArmIK(ik_model, ik_unit, limits))
+    budget = INERTIA_BUDGETS.get(unit.robot)
+    pose_limits = None
+    if budget is not None:  # the arm-only model: the station's free items are not the arm's
+        pose_limits = PoseLimits(ik_model, ArmState(ik_model, ik_unit), limits, budget)
+    ik = ArmIK(ik_model, ik_unit, limits)
+    return ArmDrive(unit, state, servo, gripper, ik, pose_limits)
 
 
 def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

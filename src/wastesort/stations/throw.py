@@ -206,7 +206,7 @@ def toss(
         swing = _swing(drive, plan, q0, closing_in_tcp, limits, station.layout.arm_ready)
         if isinstance(swing, str):
             return swing
-        move = plan_joint_move(q0, swing[0], drive.servo.limits, speed_fraction)
+        move = plan_joint_move(q0, swing[0], drive.limits_for(q0, swing[0]), speed_fraction)
         return (move.trajectory.duration, (move, swing)) if move.ok else move.reason
 
     plan, got = soonest_likely(plans, nearest_within, attempt, "no toss planned")
