@@ -19,6 +19,10 @@ from .stage import run_for, run_until, start_state
 UNREACHABLE = "pre-grasp pose unreachable"
 NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
 PRE_GRASP_M = 0.10  # back along the approach, where the straight-in move starts
+# The 2F-85 goes from open to a preshape within 1 mm in 0.27–0.36 s. The fingers start that late
+# in the move to the item, not as it begins: an item just thrown may still be between them (a
+# box 84 mm wide, caught again 0.16 s after its release, never left the hand: seed 7017).
+PRESHAPE_LEAD_S = 0.35
 FOREARM_CLIMB_M = 0.2  # how far above the elbow the wrist may stand
 SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper's choice)
 # The lift from a moving item waits for each pad to press this share of the grip force. After a
@@ -161,15 +165,13 @@ def pick_moving(
     iteration on the joint move's duration), then goes down, closes and lifts in the
     frame the belt carries, braking that frame to rest during the lift. It lifts once the pads
     grip (`GRIP_READY`), or after `close_s` if they never do. With
-    `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way, so
+    `preshape_margin_m` the fingers close to the grasp's width plus that margin late on the way, so
     that `close_s` can be a fraction of a full stroke's time. With `handoff_m` it returns once
     the lift has raised the tool that far, the arm still lifting: the next move takes over
     from there (`stage.start_state`)."""
     drive, d = station.drive, station.scene.data
     e = np.asarray(along_W, float)
     q0, qd0, qdd0 = start_state(drive, d)  # from a moving arm, the move takes over its plan
-    if preshape_margin_m is not None:
-        drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
     # The meeting time: each try plans the move to where the item will be at t_meet, stretched
     # to arrive no sooner. t_meet only grows, so a move whose time jumps with the grasp's pose
     # (the wrist's two finger orders) cannot make it oscillate and arrive off time.
@@ -198,7 +200,13 @@ def pick_moving(
         t_meet = t_next
     else:
         return PickOutcome(False, None, NO_MEETING)
-    follow(station, plan, settle_s=0.0)
+    drive.servo.follow(plan.trajectory, d.time)
+    t_move = plan.trajectory.duration
+    if preshape_margin_m is not None:
+        run_for(station, max(0.0, t_move - PRESHAPE_LEAD_S))
+        drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
+        t_move = min(t_move, PRESHAPE_LEAD_S)
+    run_for(station, t_move)
     follow(station, down, settle_s=0.0)
     return _close_and_lift(station, force_n, lift_m, close_s, e, v_belt, tool, handoff_m)
 
