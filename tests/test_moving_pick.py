@@ -15,7 +15,12 @@ from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.sense.snapshot import capture_all
 from wastesort.stations.calibration import support_plane
-from wastesort.stations.pick import pick_moving, same_branch, solve_in_branch
+from wastesort.stations.pick import (
+    PRESHAPE_LEAD_S,
+    pick_moving,
+    same_branch,
+    solve_in_branch,
+)
 from wastesort.stations.stage import start_state
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
@@ -85,6 +90,26 @@ def test_the_lift_begins_once_the_pads_grip_not_after_the_longest_dwell():
     assert t["grip"] - t["close"] < 0.4
     # A cm up within 0.25 s of the grip (0.17 measured), not after the 1 s dwell.
     assert t["grip"] < t["up"] < t["grip"] + 0.25
+
+
+def test_the_fingers_preshape_late_in_the_move_to_the_item_not_as_it_leaves_the_last_one():
+    # An item just thrown may still be between the open fingers as the arm turns back.
+    st, item, grasp, t_seen, v = _item_seen_on_the_belt(0)
+    drive, d = st.drive, st.scene.data
+    t_start, seen = d.time, {}
+
+    def watch():
+        if d.ctrl[drive.gripper.act] != drive.gripper.pads.open_ctrl:
+            seen.setdefault("preshape", d.time)
+        trajectory = drive.servo.trajectory
+        if trajectory is not None and seen.setdefault("move", trajectory) is not trajectory:
+            seen.setdefault("down", d.time)
+
+    st.watchers.append(watch)
+    out = pick_moving(st, grasp.best, robotiq_2f85(), t_seen, v, preshape_margin_m=0.02)
+    assert out.reached and out.held_body == st.scene.item_body[item], out.reason
+    assert seen["down"] - t_start > PRESHAPE_LEAD_S + 0.1  # a move long enough to tell (0.47 s)
+    assert seen["down"] - seen["preshape"] == pytest.approx(PRESHAPE_LEAD_S, abs=0.005)
 
 
 def _item_seen_on_the_belt(seed):
