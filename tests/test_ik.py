@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from wastesort.motion.ik import ArmIK, arm_model, se3_error
+from wastesort.motion.trajectory import plan_joint_move
 from wastesort.world.robots import attach_iiwa_robotiq, attach_panda, attach_ur5e_robotiq
 
 ARMS = {
@@ -49,3 +50,18 @@ def test_unreachable_and_bad_targets_fail_with_a_reason(arm):
     nan[0, 3] = np.nan
     assert "finite" in ik.solve(nan, q0).reason
     assert "seed" in ik.solve(X, q0[:-1]).reason
+
+
+def test_a_path_that_folds_the_ur5e_onto_itself_is_found_where_it_first_touches():
+    model, unit = arm_model(attach_ur5e_robotiq, (0.0, 0.0, 0.75))
+    ik = ArmIK(model, unit)
+    q_ready = np.array(ARMS["ur5e"][1])
+    folded = q_ready + [0.0, 0.0, 1.1, 0.0, 0.0, 0.0]  # the elbow at 3.0 rad: forearm on arm
+    assert not ik.touches_itself(q_ready) and ik.touches_itself(folded)
+    fold = plan_joint_move(q_ready, folded, ik.limits)
+    turn = plan_joint_move(q_ready, q_ready + [1.5, 0.3, -0.3, 0.5, 0.5, 0.5], ik.limits)
+    t_touch = ik.first_self_touch(fold.trajectory)
+    assert t_touch is not None and 0.0 < t_touch < fold.trajectory.duration
+    assert ik.touches_itself(fold.trajectory.at(t_touch)[0])
+    assert not ik.touches_itself(fold.trajectory.at(t_touch - 0.02)[0])
+    assert ik.first_self_touch(turn.trajectory) is None

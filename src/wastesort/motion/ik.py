@@ -69,6 +69,20 @@ class ArmIK:
         qfull[self.qadr] = q
         self.configuration.update(qfull)
 
+    def touches_itself(self, q: np.ndarray) -> bool:
+        """Whether the arm at joint angles q touches its own links or gripper: MuJoCo's
+        collision pass on the arm-only model, where every contact is one of the arm's own."""
+        self._pose(q)
+        mujoco.mj_collision(self.model, self.configuration.data)
+        return self.configuration.data.ncon > 0
+
+    def first_self_touch(self, trajectory, dt: float = 0.02) -> float | None:
+        """The first time on a `dt` grid at which `trajectory` has the arm touching itself."""
+        for t in np.arange(0.0, trajectory.duration + dt, dt):
+            if self.touches_itself(trajectory.at(min(t, trajectory.duration))[0]):
+                return float(t)
+        return None
+
     def fk(self, q: np.ndarray) -> np.ndarray:
         """X_WG of the TCP for arm joint angles q."""
         self._pose(q)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wastesort.motion.trajectory import plan_joint_move
+from wastesort.motion.trajectory import PlanResult, plan_joint_move
 from wastesort.toss.release import BinTarget
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
@@ -25,6 +25,15 @@ class PlaceOutcome:
     placed: bool  # the arm got over the bin and opened
     reason: str = ""
     held_at_open: bool = False  # the pads still held the item when the open command went out
+
+
+def ready_facing(station, p_W) -> np.ndarray:
+    """The arm's ready pose turned on its base to face p_W."""
+    q_ready = np.asarray(station.layout.arm_ready, float)
+    p_ready = station.drive.ik.fk(q_ready)[:3, 3]
+    turned = q_ready.copy()
+    turned[0] += np.arctan2(p_W[1], p_W[0]) - np.arctan2(p_ready[1], p_ready[0])
+    return turned
 
 
 def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
@@ -40,10 +49,7 @@ def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
     )
     # IK seeded from the ready pose turned on its base to face the bin finds what a seed on the
     # belt's side misses.
-    q_ready = np.asarray(station.layout.arm_ready, float)
-    turned = q_ready.copy()
-    p_ready = drive.ik.fk(q_ready)[:3, 3]
-    turned[0] += np.arctan2(p_c[1], p_c[0]) - np.arctan2(p_ready[1], p_ready[0])
+    turned = ready_facing(station, p_c)
     inset = min(target.half_opening) * 0.9
     for back in np.linspace(0.0, inset, 6):  # from over the centre toward the near rim
         for R_WT in headings:
@@ -71,12 +77,33 @@ def place(
     pose = drop_pose(station, target, above_m, q0)
     if pose is None:
         return PlaceOutcome(False, "no reachable drop point over the bin")
-    move = plan_joint_move(q0, pose[0], drive.limits_for(q0, pose[0]), speed_fraction, qd_start=qd0,
-                           qdd_start=qdd0)  # fmt: skip
-    if not move.ok:
-        return PlaceOutcome(False, move.reason)
-    follow(station, move, settle_s=0.05)
+    moves = _moves_to(drive, [q0, pose[0]], qd0, qdd0, speed_fraction)
+    if isinstance(moves, PlanResult):
+        return PlaceOutcome(False, moves.reason)
+    if any(drive.ik.first_self_touch(m.trajectory) is not None for m in moves):
+        # The straight way would press the wrist into the gripper, and the servo would push on
+        # at its torque limit (seed 7005): go round by the ready pose facing the bin.
+        q_via = ready_facing(station, target.p_W)
+        detour = _moves_to(drive, [q0, q_via, pose[0]], qd0, qdd0, speed_fraction)
+        moves = moves if isinstance(detour, PlanResult) else detour
+    for m in moves[:-1]:
+        follow(station, m, settle_s=0.0)
+    follow(station, moves[-1], settle_s=0.05)
     held = touches_pads(drive.gripper, d, body)
     drive.gripper.open(d)
     run_for(station, open_s)
     return PlaceOutcome(True, "", held)
+
+
+def _moves_to(drive, q_points, qd0, qdd0, speed_fraction: float) -> list[PlanResult] | PlanResult:
+    """Joint moves through `q_points`, from (q̇0, q̈0) at the first, at rest at each after it;
+    or the first move that failed."""
+    moves = []
+    for k, (qa, qb) in enumerate(zip(q_points[:-1], q_points[1:])):
+        start = (qd0, qdd0) if k == 0 else (None, None)
+        move = plan_joint_move(qa, qb, drive.limits_for(qa, qb), speed_fraction,
+                               qd_start=start[0], qdd_start=start[1])  # fmt: skip
+        if not move.ok:
+            return move
+        moves.append(move)
+    return moves
