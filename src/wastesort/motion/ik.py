@@ -78,10 +78,8 @@ class ArmIK:
 
     def first_self_touch(self, trajectory, dt: float = 0.02) -> float | None:
         """The first time on a `dt` grid at which `trajectory` has the arm touching itself."""
-        for t in np.arange(0.0, trajectory.duration + dt, dt):
-            if self.touches_itself(trajectory.at(min(t, trajectory.duration))[0]):
-                return float(t)
-        return None
+        t, Q, _, _ = trajectory.sample(dt)
+        return next((float(ti) for ti, q in zip(t, Q) if self.touches_itself(q)), None)
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """X_WG of the TCP for arm joint angles q."""

@@ -53,8 +53,8 @@ class TorqueCheck:
         d.qpos[:], d.qvel[:] = data.qpos, 0.0
         d.qacc[:] = 0.0
         peak = np.zeros(len(self.tau_max))
-        for t in np.arange(0.0, trajectory.duration + dt, dt):
-            q, qd, qdd = trajectory.at(min(t, trajectory.duration))
+        _, Q, QD, QDD = trajectory.sample(dt)
+        for q, qd, qdd in zip(Q, QD, QDD):
             d.qpos[self.arm.qadr], d.qvel[self.arm.dof], d.qacc[self.arm.dof] = q, qd, qdd
             mujoco.mj_inverse(self.model, d)
             peak = np.maximum(peak, np.abs(d.qfrc_inverse[self.arm.dof]) / self.tau_max)
