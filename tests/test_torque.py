@@ -33,6 +33,12 @@ def _tool_down(st, yaw: float, p_W) -> np.ndarray | None:
     return None if ik is None else ik.q
 
 
+def _faster(limits, a_factor, j_factor):
+    """`limits` with a_max and j_max multiplied by the factors (one, or one per joint)."""
+    return dataclasses.replace(limits, a_max=tuple(np.multiply(limits.a_max, a_factor)),
+                               j_max=tuple(np.multiply(limits.j_max, j_factor)))  # fmt: skip
+
+
 def _pre_grasps(st, n: int, seed: int) -> list[np.ndarray]:
     """Joints with the tool pointing down over the belt's pick window, at random headings and
     heights: where the main job's moves start and end."""
@@ -72,8 +78,7 @@ def test_full_speed_moves_over_the_belt_stay_within_the_ur5e_torques(station):
     drive, d = station.drive, station.scene.data
     limits = drive.servo.limits
     check = TorqueCheck(station.scene.model, drive.state, limits, payload_kg=0.5)
-    fast = dataclasses.replace(limits, a_max=tuple(4 * a for a in limits.a_max),
-                               j_max=tuple(16 * j for j in limits.j_max))  # fmt: skip
+    fast = _faster(limits, 4.0, 16.0)
     q = _pre_grasps(station, 16, seed=5)
     peaks, fast_peaks = [], []
     for q0, q1 in zip(q[::2], q[1::2]):
@@ -103,8 +108,7 @@ def test_each_joint_is_limited_by_what_its_own_torque_allows(station):
     limits = drive.servo.limits
     check = TorqueCheck(station.scene.model, drive.state, limits, payload_kg=0.5)
     twice = np.array([2.0, 1, 1, 1, 1, 1])
-    base_fast = dataclasses.replace(limits, a_max=tuple(np.array(limits.a_max) * twice),
-                                    j_max=tuple(np.array(limits.j_max) * twice))  # fmt: skip
+    base_fast = _faster(limits, twice, twice)
     near, far = _pre_grasps(station, 8, seed=5), _out_over_the_bins(station)
     assert len(far) >= 4
 
@@ -129,9 +133,8 @@ def test_the_base_accelerates_as_fast_as_its_torque_allows_at_each_pose(station)
     check = TorqueCheck(station.scene.model, drive.state, box, payload_kg=0.5)
     near, far = _pre_grasps(station, 8, seed=5), _out_over_the_bins(station)
     moves = list(zip(near[::2], near[1::2])) + [(q0, q1) for q0 in near for q1 in far]
-    cap = drive.pose_limits.budget.a_max_cap
-    jerk = cap * box.j_max[0] / box.a_max[0]
-    capped = dataclasses.replace(box, a_max=(cap, *box.a_max[1:]), j_max=(jerk, *box.j_max[1:]))
+    to_cap = np.array([drive.pose_limits.budget.a_max_cap / box.a_max[0], 1, 1, 1, 1, 1])
+    capped = _faster(box, to_cap, to_cap)
     a_near = [drive.limits_for(q0, q1).a_max[0] for q0, q1 in moves[:4]]
     peaks = [check.peak_ratio(d, plan_joint_move(q0, q1, drive.limits_for(q0, q1)).trajectory)[0]
              for q0, q1 in moves]  # fmt: skip
@@ -164,7 +167,6 @@ def test_the_servo_counts_the_time_a_plan_asks_beyond_the_torques(station):
         return drive.servo.demand.clipped_s
 
     assert run(limits) == 0.0
-    too_fast = dataclasses.replace(limits, a_max=tuple(6 * a for a in limits.a_max),
-                                   j_max=tuple(36 * j for j in limits.j_max))  # fmt: skip
+    too_fast = _faster(limits, 6.0, 36.0)
     assert run(too_fast) > 0.0
     assert drive.servo.demand.peak_ratio.max() > 1.0
