@@ -152,9 +152,8 @@ def test_move_L_keeps_the_tool_on_the_straight_line():
 
 def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_limits():
     # The knots hold the tool's orientation as well as its position: rates that solve only the
-    # translational rows of J were about 1 rad/s off, and the quintics between the knots then
-    # asked for some 300 rad/s²; with all six rows, 15–22 (held under 32, four times the 8 rad/s²
-    # the UR5e planned with when this was found; its limit is now 25).
+    # translational rows of J are about 1 rad/s off, and the quintics between the knots then
+    # ask for some 300 rad/s²; with all six rows, 15–22, held here under 32 (a tenth of that).
     from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 
     st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
@@ -174,7 +173,7 @@ def test_move_L_knot_rates_agree_with_the_knots_and_keep_accelerations_near_the_
 
 
 def test_move_L_ends_without_a_sliver_of_a_segment():
-    # A 10 cm descent at 0.5 m/s and 8 m/s² lasts 0.3025 s: knots every 20 ms left a 2.5 ms
+    # A 10 cm descent at 0.5 m/s and 8 m/s² lasts 0.3025 s: knots every 20 ms would leave a 2.5 ms
     # quintic at its end, between IK solutions it could not join smoothly (256 rad/s² there).
     from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 

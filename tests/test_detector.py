@@ -154,7 +154,7 @@ def test_refinement_moves_a_coarse_mask_onto_the_items_edges():
     cv2.ellipse(coarse.view(np.uint8), (73, 56), (26, 18), 0, 0, 360, 1, -1)
     iou = lambda a: (a & truth).sum() / (a | truth).sum()  # noqa: E731
     refined, box = refine_mask(rgb, coarse, (47.0, 38.0, 99.0, 74.0))
-    assert iou(coarse) < 0.8 and iou(refined) > 0.92  # 0.79 and 0.94 when written
+    assert iou(coarse) < 0.8 and iou(refined) > 0.92  # this image: 0.79 and 0.94
     assert np.allclose(box, (50, 40, 95, 70), atol=3)  # the refined outline's box
     tiny = np.zeros_like(truth)
     tiny[0, 0] = True

@@ -359,7 +359,7 @@ def test_normals_seen_on_a_lid_or_into_a_cup_face_up_and_gpd_grasps_the_lid():
     bottom = outward_normals(cup, up)[:1500]
     assert (bottom @ up > 0.9).mean() > 0.95
     plan = plan_gpd(lid, robotiq_2f85(), GraspConstraints(support=FLOOR))
-    assert plan.best is not None, plan.reason  # half the lid faced down before
+    assert plan.best is not None, plan.reason  # the lid's normals face up, as asserted above
     assert np.degrees(np.arccos(-plan.best.approach[2])) <= 30.0
 
 

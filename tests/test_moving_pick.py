@@ -136,7 +136,7 @@ def test_a_folded_arm_with_its_elbow_out_over_the_belt_is_not_taken_as_the_ready
     st = stations.build("conveyor", station_layout("conveyor"), 0)
     ready = np.asarray(st.layout.arm_ready)
     assert same_branch(st.drive, ready, ready)
-    # IK found this pre-grasp over an item near the base; its forearm swept the items on the
+    # IK can return this pre-grasp over an item near the base; its forearm sweeps the items on the
     # belt: shoulder and elbow signs as in the ready pose, but the elbow low and out in front.
     folded = np.array([-4.09, -2.82, 1.39, -0.09, -1.57, -2.28])
     p_elbow = st.drive.ik.joint_anchors_W(folded)[2]

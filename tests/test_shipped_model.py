@@ -1,7 +1,7 @@
 """The shipped detector (with its mask refinement and kind classifier), run the way users run it
 (onnxruntime, no torch), on freshly rendered scenes with seeds its training data never used.
 
-The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the model shipped today finds 14
+The detector issue's target is recall ≥ 0.8 at mask IoU 0.5; the shipped model finds 14
 of these 16 items (0.875) and names all 14 right (models/MODEL_CARD.md has the rest).
 """
 

@@ -45,8 +45,8 @@ def test_conveyor_carries_items_at_belt_speed(speed, seconds):
 
 
 def test_belt_surface_covers_the_visible_belt_at_every_slide_position():
-    # An end left bare before a wrap let items fall in front of the belt box; the wrap then
-    # moved the box into them and the belt stalled.
+    # An end left bare before a wrap would let items fall in front of the belt box; the wrap
+    # would then move the box into them and stall the belt.
     layout = small("conveyor", items=1, items_on_belt=0)
     st = stations.build("conveyor", layout, seed=0)
     m, d = st.scene.model, st.scene.data

@@ -162,9 +162,9 @@ def test_a_real_arc_throw_lands_in_its_bin(tmp_path):
     assert result["throw"] == "arc" and result["thrown"] == 1 and result["toss_accuracy"] == 1.0
     row = json.loads(out.read_text())
     # Inside the opening with an item's radius to spare on every side (the opening's half sides,
-    # less the wall and 4 cm, are 0.148 and 0.198 m). This first throw is a drink carton; since
-    # the per-joint acceleration limits it goes at 5° instead of -10° and comes down 0.116 m
-    # from the centre, against 0.055 (docs/BENCHMARKS.md, the main job, fourth session).
+    # less the wall and 4 cm, are 0.148 and 0.198 m). This first throw is a drink carton; under
+    # the per-joint acceleration limits it goes at 5° and comes down 0.116 m from the centre
+    # (docs/BENCHMARKS.md, the per-joint acceleration limits).
     assert row["landed_in"] == row["bin"] and np.hypot(*row["landing_error_m"]) < 0.148
     # The item leaves at the planned velocity: the release state was reached on time.
     assert abs(row["release_speed"] / row["speed"] - 1) < 0.05 and abs(row["heading_error_deg"]) < 3

@@ -36,7 +36,7 @@ class TossBench:
     seed: int = 5000
     residual: bool = True  # correct each kind's speed by the shipped table
     grip_n: float = 15.0  # a throw needs a firmer grip than GarbageNet's 3 N lift
-    throw: str = "line"  # line: seed 001's move_L; arc: let go at the end of one joint move
+    throw: str = "line"  # line: the conveyor paper's move_L; arc: let go at a joint move's end
 
     def validate(self) -> None:
         if self.throw not in THROWS:

@@ -1,4 +1,4 @@
-"""Antipodal grasp sampling (seed 002, DrakeSort).
+"""Antipodal grasp sampling (DrakeSort).
 
 Sample surface points; from each, cast a ray along −n through the object and take the farthest
 point near the ray whose normal opposes n within the friction cone: the pair is antipodal.

@@ -1,4 +1,5 @@
-"""2D picking (seed 001): grasp the object's centre from above, fingers across its narrow side.
+"""2D picking (the conveyor paper): grasp the object's centre from above, fingers across its
+narrow side.
 
 The object's points, projected onto the support plane, give its minimum-area rectangle (what the
 conveyor paper takes from the mask): the centre is the grasp point, the short side the closing

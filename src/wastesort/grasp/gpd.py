@@ -1,4 +1,4 @@
-"""GPD-style grasp detection (ten Pas et al., 2017; seed 000's grasp planner), Algorithm 1:
+"""GPD-style grasp detection (ten Pas et al., 2017; GarbageNet's grasp planner), Algorithm 1:
 
     1. voxelise and filter the cloud C
     2. draw samples from S (the object's mask points), and one more at the object's top above

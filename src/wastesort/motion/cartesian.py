@@ -184,8 +184,8 @@ def line_in_joint_space(
     solve the translational rows alone disagree with the knots (which also hold the tool's
     orientation) by about 1 rad/s, and the quintics between then ask for some 300 rad/s²."""
     times = np.arange(0.0, line.duration, dt)
-    # A last knot a sliver before the end made a quintic of a few ms between two IK solutions
-    # that differ by more than it can move smoothly: 140–390 rad/s² as the hand reached the item.
+    # A last knot a sliver before the end would make a quintic of a few ms between two IK solutions
+    # that differ by more than it can move smoothly: 140–390 rad/s² as the hand reaches the item.
     if len(times) > 1 and line.duration - times[-1] < dt / 2:
         times = times[:-1]
     times = np.append(times, line.duration)

@@ -1,4 +1,4 @@
-"""GarbageNet's whole-body impedance controller (seed 000, sec. II-C) for a Panda on a planar base.
+"""GarbageNet's whole-body impedance controller (sec. II-C) for a Panda on a planar base.
 
 Paper. With q = [q_vᵀ q_rᵀ]ᵀ (3 base dofs x, y, yaw, then the n = 7 arm joints):
 

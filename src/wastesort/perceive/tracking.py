@@ -1,10 +1,10 @@
 """Items on a moving belt: the belt's speed from two looks, where each item will be, and when
 the arm can meet it.
 
-Speed (seed 001): detect the items in two frames Δt ≥ 1 s apart; an item seen at p₀ and again
-at p₁ moved p₁ − p₀ = v Δt along the belt. The belt moves every item on it by the same amount,
-so its move is the one most items agree on: of the forward moves the belt could have made from
-one item to another, the one that the most items have a move within 3 cm of. Pairs are then
+Speed (the conveyor paper): detect the items in two frames Δt ≥ 1 s apart; an item seen at p₀
+and again at p₁ moved p₁ − p₀ = v Δt along the belt. The belt moves every item on it by the same
+amount, so its move is the one most items agree on: of the forward moves the belt could have made
+from one item to another, the one that the most items have a move within 3 cm of. Pairs are then
 matched greedily by the smallest cross-belt offset among the moves that agree with it, and v is
 the median of their along-belt moves over Δt. Matched by offset alone, an item can pair with
 the next one on its line along the belt (seed 7025: two of four pairs, 0.32 m/s for 0.20).

@@ -1,6 +1,6 @@
 """The arc throw: the item let go at speed at the end of one joint move from where the grasp
 ended, the base's turn, shoulder and elbow carrying it, instead of from a move_L line that the
-arm first stops at the start of (seed 001's toss, `throw.py`).
+arm first stops at the start of (the conveyor paper's toss, `throw.py`).
 
 One time-optimal ruckig move runs to a release state (q_R, q̇_R): the tool pointing down at
 p_R, its TCP moving at the velocity ballistics asks for and turning about the vertical only,

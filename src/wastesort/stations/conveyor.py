@@ -1,4 +1,4 @@
-"""Seed 001's station: a UR5e with a Robotiq 2F-85 on a stand beside a conveyor belt.
+"""The conveyor paper's station: a UR5e with a Robotiq 2F-85 on a stand beside a conveyor belt.
 
 The belt carries items by friction; a feeder drops items at the upstream end at `feed_rate`,
 from a pool parked out of view, and items that run off the downstream end fall into a catch bin

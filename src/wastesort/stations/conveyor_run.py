@@ -1,4 +1,4 @@
-"""The main job: seed 001's conveyor station sorting, closed-loop, for a stretch of simulated time.
+"""The main job: the conveyor paper's station sorting, closed-loop, for a stretch of simulated time.
 
 The state machine, each state logged as an event:
   look ×2 (Δt = 1 s) → belt speed → [look → choose → pick (meet the item where it will be) →
@@ -47,7 +47,7 @@ from .stage import start_state
 from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
-THROWS = ("line", "arc")  # seed 001's move_L toss, or the release at the end of a joint move
+THROWS = ("line", "arc")  # the conveyor paper's move_L toss, or a release at a joint move's end
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("center", "gpd")
 ITEM_VELOCITIES = ("belt", "own")

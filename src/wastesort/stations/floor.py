@@ -1,4 +1,4 @@
-"""Seed 000's station (GarbageNet): a Panda on a 3-DoF planar base, bins on its back and an RGB-D
+"""GarbageNet's station: a Panda on a 3-DoF planar base, bins on its back and an RGB-D
 camera on a mast, in a walled room with garbage scattered over a randomised floor.
 
 The base's x, y and yaw joints are velocity-controlled, as the real SUMMIT-XL base is through its

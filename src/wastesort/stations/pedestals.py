@@ -1,4 +1,4 @@
-"""Seed 002's station (DrakeSort): an iiwa 14 before three pedestals with one item each, a
+"""DrakeSort's station: an iiwa 14 before three pedestals with one item each, a
 collection bin within reach, throw-target bins up to 2 m away, and three RGB-D cameras.
 
 DrakeSort used a Schunk WSG 50; Menagerie has none, so the iiwa carries a Robotiq 2F-85.

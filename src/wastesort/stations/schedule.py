@@ -1,4 +1,4 @@
-"""Which item on the belt to pick next: seed 001's future work, multi-target scheduling.
+"""Which item on the belt to pick next: the conveyor paper's future work, multi-target scheduling.
 
 Every candidate's meeting time comes from `perceive.tracking.intercept`, with the time to reach
 an item at p being the time-optimal joint move from where the arm is now to the pre-grasp over

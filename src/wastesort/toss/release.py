@@ -1,5 +1,6 @@
-"""The toss as seed 001 makes it: a straight move_L line at elevation θ toward the bin, with the
-gripper opened on the way so that the item leaves at the speed that lands it on the bin's centre.
+"""The toss as the conveyor paper makes it: a straight move_L line at elevation θ toward the bin,
+with the gripper opened on the way so that the item leaves at the speed that lands it on the
+bin's centre.
 
 The line starts at p_S (above the belt's height by at least `min_height_m`, at least
 `min_radius_m` from the base) and never passes `boundary_m` from the base in plan view (the
@@ -30,7 +31,7 @@ class TossLimits:
     v_max: float = 2.0  # m/s along the line
     a_max: float = 12.0
     j_max: float = 200.0
-    min_height_m: float = 0.15  # of the start above the belt (seed 001)
+    min_height_m: float = 0.15  # of the start above the belt (the conveyor paper)
     min_radius_m: float = 0.2  # of the start from the base axis
     boundary_m: float = 0.7  # the tool stays within this distance of the base axis
     # From the open command until the item leaves the 2F-85's pads: 8–14 ms in MuJoCo over

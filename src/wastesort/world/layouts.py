@@ -103,7 +103,7 @@ def _conveyor_bins() -> list[BinPlacement]:
 
 @dataclass
 class ConveyorLayout:
-    """Seed 001: a UR5e + Robotiq 2F-85 beside a belt that carries items past it."""
+    """The conveyor paper's station: a UR5e + Robotiq 2F-85 beside a belt carrying items past it."""
 
     belt_speed: float = 0.2  # m/s, the paper's knob setting
     belt_width: float = 0.5
@@ -156,7 +156,7 @@ def _pedestal_throw_bins() -> list[BinPlacement]:
 
 @dataclass
 class PedestalsLayout:
-    """Seed 002 (DrakeSort): an iiwa 14 before three pedestals, a near bin and far throw bins."""
+    """DrakeSort's station: an iiwa 14 before three pedestals, a near bin and far throw bins."""
 
     robot_x: float = -0.2  # keeps the pedestal row clear of the arm's base link
     pedestal_size: tuple[float, float, float] = (0.25, 0.25, 0.30)
@@ -206,7 +206,7 @@ class PedestalsLayout:
 
 @dataclass
 class FloorLayout:
-    """Seed 000 (GarbageNet): a Panda on a planar base, bins on its back, garbage on the floor."""
+    """GarbageNet's station: a Panda on a planar base, bins on its back, garbage on the floor."""
 
     room_size: float = 8.0
     floor_texture: str = "random"  # tiles | pavement | grass | random

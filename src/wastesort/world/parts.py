@@ -203,9 +203,9 @@ def add_belt(
     body = w.add_body(name="belt", pos=[0, y_center, top_z - thick / 2])
     body.add_joint(name="belt/slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=0.0)
     # Offset upstream by half a period so that the box covers the visible belt at every slide
-    # position in [0, period): centred, its upstream end left the last quarter-period bare
-    # before each wrap, items dropped there fell in front of it, and the wrap then moved the box
-    # into them, wedging them against the frame with forces that stalled the belt.
+    # position in [0, period): centred, its upstream end would leave the last quarter-period bare
+    # before each wrap, items dropped there would fall in front of it, and the wrap would move the
+    # box into them, wedging them against the frame with forces that stall the belt.
     add_box(
         body,
         "belt/surface",
