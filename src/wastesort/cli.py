@@ -33,7 +33,7 @@ STATION_HELP = "conveyor | pedestals | floor"
 LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, ...)."
 RUN_THROW_DEFAULT = "arc"  # RunConfig.throw
 TOSS_THROW_DEFAULT = "line"  # TossBench.throw
-THROW_HELP = "line (seed 001's move_L toss) | arc (let go at the end of one joint move)"
+THROW_HELP = "line (the conveyor paper's move_L toss) | arc (let go at the end of one joint move)"
 
 
 def report(result: dict, as_json: bool, title: str, skip: tuple[str, ...] = ()) -> None:
@@ -439,7 +439,7 @@ def run_station(
     masks: str = typer.Option(
         "model", help="model (the shipped detector's) | truth (the simulator's)"
     ),
-    picker: str = typer.Option("center", help="center (2D, the paper's) | gpd"),
+    picker: str = typer.Option("center", help="center (2D, the conveyor paper's) | gpd"),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
     item_velocity: str = typer.Option(
         "belt", help="What carries a track between looks: belt (its speed) | own (each item's)."
@@ -471,7 +471,7 @@ def run_station(
     if masks == "model":
         from wastesort.perceive.detector import Detector
 
-        Detector(model, threads=1)  # a missing or broken model fails now, before the run
+        Detector(model, threads=1)  # a missing or broken model fails here, before the run
     if out is not None and out.exists() and not out.is_dir():
         raise ConfigError("out", f"{out} is a file, not a folder")
     recording = Video() if video else None
@@ -642,7 +642,7 @@ def toss_sweep(
     scale: list[float] = typer.Option([1.0, 5.0, 10.0], help="Multiples of the release noise."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """Chance of landing in the bin against the release elevation θ (the paper's Fig. 8)."""
+    """Chance of landing in the bin against release elevation θ (the conveyor paper's Fig. 8)."""
     from wastesort.bench.toss import theta_sweep
     from wastesort.toss.ballistics import ReleaseNoise
     from wastesort.toss.plot import plot_theta_sweep
@@ -744,7 +744,7 @@ def bench_offsets(
     workers: int = typer.Option(1, help="Processes."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """The paper's fitted grasp offset against belt speed vs the intercept, on the same picks."""
+    """The conveyor paper's fitted grasp offset against belt speed vs the intercept, same picks."""
     from wastesort.bench.episodes import offset_study
 
     for v in speed:
@@ -752,7 +752,7 @@ def bench_offsets(
             raise ConfigError("speed", f"must be in (0, 0.6] m/s, got {v}")
     result = with_bar("belt speeds", len(speed),
                       lambda a: offset_study(tuple(speed), minutes, seed, workers, a))  # fmt: skip
-    report(result, as_json, "grasp offset: fitted (the paper's) vs intercept")
+    report(result, as_json, "grasp offset: fitted (the conveyor paper's) vs intercept")
 
 
 @bench_app.command("sim")
