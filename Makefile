@@ -3,16 +3,18 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-# Offline robot models: use the shared Menagerie copy when present and nothing else is set.
+# Robot models: an offline Menagerie copy in SHARED_MENAGERIE is used when present and
+# MENAGERIE_ROOT is unset; with neither, `robots` fetches them into the package's cache once.
+SHARED_MENAGERIE ?= ../shared/menagerie
 ifeq ($(origin MENAGERIE_ROOT), undefined)
-  ifneq ($(wildcard ../shared/menagerie),)
-    export MENAGERIE_ROOT := $(abspath ../shared/menagerie)
+  ifneq ($(wildcard $(SHARED_MENAGERIE)),)
+    export MENAGERIE_ROOT := $(abspath $(SHARED_MENAGERIE))
   endif
 endif
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: run test lint clean
+.PHONY: run test lint robots clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,13 +28,18 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e ".[dev]"
 	touch $@ $(VENV)/.installed
 
-run: $(VENV)/.installed
+# No prerequisite of its own, so that `run` and `test` install first (left to right) and a
+# test can call it with another BIN.
+robots:
+	$(BIN)/wastesort fetch-robots
+
+run: $(VENV)/.installed robots
 	$(BIN)/wastesort run --station conveyor --seed 0 --out out/run
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests
 
-test: $(VENV)/.installed-dev
+test: $(VENV)/.installed-dev robots
 	$(BIN)/ruff check src tests
 	$(BIN)/pytest -n 2
 

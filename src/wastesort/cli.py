@@ -75,6 +75,19 @@ def user_errors(fn):
     return wrapper
 
 
+@app.command("fetch-robots")
+@user_errors
+def fetch_robots() -> None:
+    """Fetch the stations' four Menagerie robots into the package's cache once (an install step
+    of `make run` and `make test`); with MENAGERIE_ROOT set, check that copy and fetch nothing."""
+    from wastesort.world.robot_cache import describe, ensure_robots
+
+    def announce(names: tuple[str, ...], where: Path) -> None:
+        print(f"fetching robot models {', '.join(names)} into {where} (once)", flush=True)
+
+    print(describe(ensure_robots(progress=announce)))
+
+
 @app.command()
 @user_errors
 def render(

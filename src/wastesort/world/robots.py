@@ -26,7 +26,7 @@ def load_spec(robot: tuple[str, str]) -> mujoco.MjSpec:
     name, entry = robot
     how = (
         f"set MENAGERIE_ROOT to a MuJoCo Menagerie checkout containing {name}/ "
-        f"or run `python -m mujoco_menagerie prefetch {name}` once while online"
+        "or run `wastesort fetch-robots` (an install step of `make run`) once while online"
     )
     try:
         info = mujoco_menagerie.get(name)
