@@ -293,6 +293,8 @@ def test_grasp_data_resumes_and_the_scorer_fits_from_it(tmp_path):
     import subprocess
     import sys
 
+    from wastesort.grasp.scorer import load_outcomes, roc_auc, save_scorer
+
     out = tmp_path / "outcomes.jsonl"
     cmd = [sys.executable, "-m", "wastesort.cli", "grasp-data", "--out", str(out), "--trials", "2"]
     assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0
@@ -316,14 +318,21 @@ def test_grasp_data_resumes_and_the_scorer_fits_from_it(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["rows"] >= 4
     assert len(json.loads(model.read_text())["weights"]) == len(FEATURES)
-    # Refitting over it: the scorer it replaces ranks the same rows, read before it is written.
+    # Refitting over a scorer that ranks these rows backwards: the AUC it reports is that old
+    # file's, so the file was read before the new fit was written over it.
+    X, y = load_outcomes(out)
+    w_old = -np.array(json.loads(model.read_text())["weights"])
+    save_scorer(model, w_old, {}, "reversed by the test")
     r = subprocess.run(
         [sys.executable, "-m", "wastesort.cli", "fit-grasp-scorer", "--data", str(out),
          "--out", str(model), "--compare", str(model), "--json"],
         capture_output=True, text=True,
     )  # fmt: skip
     fit = json.loads(r.stdout)
-    assert fit["compared"] == str(model) and 0.5 < fit["auc_compared"] <= 1.0
+    assert fit["compared"] == str(model)
+    assert fit["auc_compared"] == round(roc_auc(X @ w_old, y), 4) < 0.5
+    w_new = np.array(json.loads(model.read_text())["weights"])
+    assert roc_auc(X @ w_new, y) > 0.5
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"trial": 0, "success": true, "features": {"points": 1}}\n')
     r = subprocess.run(
