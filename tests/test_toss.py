@@ -164,7 +164,7 @@ def test_a_real_arc_throw_lands_in_its_bin(tmp_path):
     # Inside the opening with an item's radius to spare on every side (the opening's half sides,
     # less the wall and 4 cm, are 0.148 and 0.198 m). This first throw is a drink carton; under
     # the per-joint acceleration limits it goes at 5° and comes down 0.116 m from the centre
-    # (docs/BENCHMARKS.md, the per-joint acceleration limits).
+    # (a 12-throw `bench toss --throw arc`, 2026-12-20; docs/design/toss.md).
     assert row["landed_in"] == row["bin"] and np.hypot(*row["landing_error_m"]) < 0.148
     # The item leaves at the planned velocity: the release state was reached on time.
     assert abs(row["release_speed"] / row["speed"] - 1) < 0.05 and abs(row["heading_error_deg"]) < 3

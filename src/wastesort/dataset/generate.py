@@ -46,7 +46,7 @@ class DatasetSpec:
     height: int = 480
     sensor_effects: bool = True  # blur, noise, exposure, JPEG, other backgrounds on some images
     # Of the images with sensor effects, the share whose floor and belt are swapped for a random
-    # pattern: the effect that costs the detector most (docs/BENCHMARKS.md).
+    # pattern: the effect that costs the detector most (docs/design/detector.md).
     background_share: float = SensorEffects.p_background
 
     def validate(self) -> None:

@@ -167,7 +167,7 @@ TWO_PI = 2.0 * math.pi
 # bin), and the elbow's acceleration loads it too: both stay at 25. The base holds no weight,
 # but its inertia grows with the reach: over the belt it needs 0.55 of its torque at 30 rad/s²,
 # and in the moves of a place, the arm out over a bin 0.85 m away, it asked for 0.69 at 25
-# rad/s², so 0.82 at 30 (at 40, 1.16 and clipped: docs/BENCHMARKS.md). The wrists turn little
+# rad/s², so 0.82 at 30 (at 40, 1.16 and clipped: docs/design/motion.md). The wrists turn little
 # more than their motors' rotors (0.1 kg·m² of armature): at 80 rad/s² they need at most 0.36
 # of their 28 N·m. Each jerk limit is the acceleration's × 20 /s (500 rad/s³ to 25 rad/s²).
 UR5E_ACCELERATION = (30.0, 25.0, 25.0, 80.0, 80.0, 80.0)

@@ -33,7 +33,7 @@ from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
 STRIDE = 32
 # An item the classifier is unsure of is more often misnamed than one the detector is unsure of
 # is a false find: weighing the kind's probability more ranks those lower. Chosen on the
-# training sets' validation images (`docs/BENCHMARKS.md`), never on a test set.
+# training sets' validation images (`docs/design/detector.md`), never on a test set.
 KIND_CONFIDENCE_POWER = 3.0
 
 

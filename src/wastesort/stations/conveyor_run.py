@@ -78,7 +78,8 @@ class RunConfig:
     close_s: float = 0.35
     preshape_margin_m: float | None = 0.02  # fingers wait this much wider than the grasp
     # The UR5e datasheet's typical TCP speed, 1 m/s, reached at 16 m/s²: a 10 cm line in 0.2 s.
-    # Faster than 0.5 m/s at 8 m/s² by some 0.1 s a line, within the joint torques (BENCHMARKS).
+    # Faster than 0.5 m/s at 8 m/s² by some 0.1 s a line, within the joint torques
+    # (docs/design/motion.md).
     tool: ToolMoves = ToolMoves(1.0, 16.0, 400.0, 0.0)
     toss_slack: float | None = 0.01  # take the nearest toss start within this chance of a hit
     # What carries a track on between looks: the belt's speed (a median over many items), or

@@ -27,7 +27,8 @@ FOREARM_CLIMB_M = 0.2  # how far above the elbow the wrist may stand
 SPEED_FRACTION = 0.64  # of the arm's limits for free moves (the conveyor paper's choice)
 # The lift from a moving item waits for each pad to press this share of the grip force. After a
 # fixed dwell some lifts began before the pads reached the item (both touch 0.07–0.24 s after
-# the close command); waiting held 393 of 426 grasps against 391 of 435 (docs/BENCHMARKS.md).
+# the close command); waiting held 393 of 426 grasps against 391 of 435
+# (docs/design/conveyor_run.md).
 GRIP_READY = 0.5
 
 

@@ -35,12 +35,12 @@ class TossLimits:
     min_radius_m: float = 0.2  # of the start from the base axis
     boundary_m: float = 0.7  # the tool stays within this distance of the base axis
     # From the open command until the item leaves the 2F-85's pads: 8–14 ms in MuJoCo over
-    # eight held items (docs/BENCHMARKS.md); the paper's pneumatic gripper took 0.2 s.
+    # eight held items (docs/design/toss.md); the paper's pneumatic gripper took 0.2 s.
     open_delay_s: float = 0.012
     margin_s: float = 0.02  # cruise kept after the release, for a late release
     # The arc's stop after that brakes as a move at this fraction of full speed would (a·f²,
     # j·f³: 8 rad/s² of the UR5e shoulder's 25). At the full limits the hand slowed faster than
-    # the item fell out of the open pads, and a pad caught it (docs/BENCHMARKS.md, the main job).
+    # the item fell out of the open pads, and a pad caught it (docs/design/toss.md).
     stop_fraction: float = 0.57
     # Where the tool can go, pointing down: a ball about a point below the shoulder (the wrist
     # sits above the TCP), in W; the default is no bound.

@@ -92,7 +92,7 @@ def _check_bins_in_room(name: str, bins: list[BinPlacement], half_room: float) -
 def _conveyor_bins() -> list[BinPlacement]:
     # On the far side of the arm from the belt, 0.85 m out, in the near part of the paper's
     # 0.8–1.3 m landing band: farther bins need release speeds that no move_L inside the 0.7 m
-    # boundary reaches within the UR5e's joint speed limits (docs/BENCHMARKS.md, tossing).
+    # boundary reaches within the UR5e's joint speed limits (docs/design/toss.md).
     # 40° apart so neighbouring bins leave a gap.
     r = 0.85
     return [
