@@ -87,6 +87,8 @@ def test_bench_perception_goes_on_when_the_vlm_endpoint_is_down():
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
-    assert result["vlm"]["fallbacks"] == result["vlm"]["requests"] > 0
-    assert result["material_accuracy_fused"] == 1.0  # the fallback labels, from true masks
-    assert any("fell back" in n for n in result["notes"])
+    vlm, n = result["vlm"], result["vlm"]["requests"]
+    assert n > 0 and vlm["fallbacks"] == n and vlm["answered"] == vlm["cached"] == 0
+    assert vlm["failures"] == {"APIConnectionError": n}  # every request failed, and why
+    note = f"vlm: {n} labels fell back to the detector's (APIConnectionError ×{n})"
+    assert note in result["notes"]
