@@ -4,6 +4,9 @@ import json
 import subprocess
 import sys
 
+import imageio.v3 as iio
+import numpy as np
+
 
 def wastesort(*args, cwd=None):
     return subprocess.run(
@@ -47,9 +50,13 @@ def test_render_writes_pngs_and_ground_truth(tmp_path):
     assert r.returncode == 0, r.stderr
     scene = json.loads((out / "scene.json").read_text())
     assert scene["station"] == "conveyor" and len(scene["items"]) == 4
+    pngs = ("rgb", "depth", "seg")
     for cam in scene["cameras"]:
-        for name in ("rgb.png", "depth.png", "seg.png"):
-            assert (out / cam["name"] / name).stat().st_size > 0
+        assert (cam["width"], cam["height"]) == (160, 120)  # the config file's camera size
+        rgb, depth, seg = (iio.imread(out / cam["name"] / f"{n}.png") for n in pngs)
+        assert rgb.shape == depth.shape == seg.shape == (120, 160, 3)
+        colours = len(np.unique(seg.reshape(-1, 3), axis=0))
+        assert 2 <= colours <= 1 + len(scene["items"])  # the background and the items in view
     item = scene["items"][0]
     assert set(item) >= {"id", "kind", "material", "bin", "p_W", "quat_W"}
 
