@@ -166,3 +166,19 @@ def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
     assert grasped and all(e["bin"] == "metal" for e in grasped)
     released = [e for e in result.events if e["event"] == "released"]
     assert all(e["target"] == "bin_metal" for e in released)
+
+
+def test_the_perception_bench_scores_the_labels_the_vlm_gives(server):
+    """The simulator's masks with a VLM that calls every crop metal: the fused accuracy is the
+    share of the scene's items that are metal, not the masks' own (always right) kinds."""
+    from wastesort.bench.perception import PerceptionBench, _station, run
+
+    vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
+    cfg = PerceptionBench(trials=1, masks="truth", classifier="vlm", width=320, height=240,
+                          vlm=vlm)  # fmt: skip
+    result = run(cfg, None, VlmClassifier(vlm))
+    items = _station(cfg, 0).scene.items
+    metal = sum(it.material is Material.METAL for it in items)
+    assert result["objects"] == len(items) and 0 < metal < len(items)
+    assert result["material_accuracy_fused"] == round(metal / len(items), 4)
+    assert result["vlm"]["answered"] == result["vlm"]["requests"] == len(FakeVlm.requests) > 0
