@@ -134,9 +134,30 @@ def test_bench_run_resumes_without_redoing_episodes(tmp_path):
     assert a["place"] == b["place"]
     row = json.loads(rows[0])
     assert a["place"]["grasps_attempted"] == row["grasps_attempted"]
-    per_grasp = sum(a["place"]["seconds_per_grasp_by_state"].values())
     assert row["grasps_attempted"] >= 1
-    assert per_grasp * row["grasps_attempted"] == pytest.approx(row["sim_seconds"], abs=0.1)
+
+
+def test_the_bench_pools_each_placements_time_budget_over_its_grasps_tried():
+    """Seconds per grasp tried, per state: each placement's episodes' budgets summed, over the
+    grasps they tried (not those that held, and not an average of per-episode ratios)."""
+    from wastesort.bench.episodes import MEASURES, aggregate
+
+    def row(episode, placement, tried, budget, per_hour):
+        counts = dict.fromkeys(("released", "landed_in_target", "landed_correct",
+                                "landed_wrong", "missed_bins", "dropped", "passed"), 0)  # fmt: skip
+        return dict.fromkeys(MEASURES, 0.0) | counts | {
+            "episode": episode, "placement": placement, "grasps_attempted": tried,
+            "grasps_succeeded": tried - 1, "time_budget_s": budget, "sorted_per_hour": per_hour,
+        }  # fmt: skip
+
+    rows = [row(0, "toss", 2, {"to_item": 3.0, "idle": 1.0}, 10.0),
+            row(1, "toss", 3, {"to_item": 2.0, "close_and_lift": 5.0}, 20.0),
+            row(0, "place", 1, {"to_item": 4.0}, 5.0)]  # fmt: skip
+    out = aggregate(rows, EpisodeBench(episodes=2))
+    assert out["toss"]["seconds_per_grasp_by_state"] == {"to_item": 1.0, "idle": 0.2,
+                                                         "close_and_lift": 1.0}  # fmt: skip
+    assert out["place"]["seconds_per_grasp_by_state"] == {"to_item": 4.0}
+    assert out["toss"]["grasps_attempted"] == 5 and out["toss_over_place"] == 3.0
 
 
 def test_bench_rows_from_another_install_are_not_resumed(tmp_path):
