@@ -119,24 +119,9 @@ def test_bad_shapes_and_values_name_the_argument():
 # ---- in the floor station (MuJoCo) ----------------------------------------------------------
 
 
-def _make_torque_driven(model: mujoco.MjModel, actuators) -> None:
-    """Turn position servos into direct torque motors, unless the station already did."""
-    for a, tau in zip(actuators, PANDA_TAU):
-        i = model.actuator(a).id
-        model.actuator_gaintype[i] = mujoco.mjtGain.mjGAIN_FIXED
-        model.actuator_biastype[i] = mujoco.mjtBias.mjBIAS_NONE
-        model.actuator_gainprm[i, :] = 0.0
-        model.actuator_gainprm[i, 0] = 1.0
-        model.actuator_biasprm[i, :] = 0.0
-        model.actuator_ctrlrange[i] = (-tau, tau)
-        model.actuator_ctrllimited[i] = 1
-
-
 def _floor_station() -> FloorStation:
     s = FloorStation.build(FloorLayout(items=1, randomize=False), seed=0)
     m, d = s.scene.model, s.scene.data
-    if wb.WholeBodyController(m, s.arm).not_torque:
-        _make_torque_driven(m, s.arm.actuators)
     s.scene.set_item_pose(0, (-3.0, 3.0, 0.1))  # park the one item far behind the robot
     mujoco.mj_forward(m, d)
     return s
@@ -154,6 +139,12 @@ def _floor_target(ctl, data) -> np.ndarray:
     X[:3, 3] = ctl.X_WG(data)[:3, 3] + (1.5, 0.0, 0.0)
     X[2, 3] = 0.05
     return X
+
+
+def test_the_floor_stations_panda_takes_torques_up_to_its_datasheet_limits(station):
+    ctl = wb.WholeBodyController(station.scene.model, station.arm)
+    assert ctl.not_torque == ""  # direct torque motors: apply() sends the law's torques as they are
+    assert np.array_equal(ctl.tau_max, PANDA_TAU)
 
 
 def test_base_priority_moves_the_base_more_than_arm_priority(station):
