@@ -221,7 +221,10 @@ def test_apply_refuses_position_servos(station):
         ctl.apply(station.scene.data, cmd)
 
 
-def test_median_update_ms_is_positive_and_finite(station):
+def test_median_update_ms_times_one_update_in_milliseconds(station):
     ms = wb.median_update_ms(station, n=50)
     print(f"median update: {ms:.3f} ms")
-    assert 0.0 < ms < math.inf
+    # One update (Jacobians, the mass matrix, the weighted solves) takes about a tenth of a
+    # millisecond (wbc_update_ms_median in docs/BENCHMARKS.md): far from the microsecond of an
+    # empty loop, and from a figure in seconds or in microseconds.
+    assert 0.01 < ms < 2.0
