@@ -225,9 +225,11 @@ def test_limits_check_and_scaling():
     assert half.j_max[2] == pytest.approx(5000 * 0.125)
 
 
-def test_median_plan_time_is_a_positive_number():
+def test_median_plan_us_times_one_plan_in_microseconds():
     us = median_plan_us(UR5E, n_trials=20, seed=1)
-    assert math.isfinite(us) and us > 0
+    # One Ruckig plan takes tens of microseconds (ruckig_plan_us_median in docs/BENCHMARKS.md):
+    # far from the fraction of a microsecond of an empty loop, and from a figure in ms or ns.
+    assert 2.0 < us < 1000.0
 
 
 def test_start_velocity_that_would_overshoot_a_limit_is_refused():
