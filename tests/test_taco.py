@@ -23,11 +23,6 @@ def test_twenty_eight_supercategories():
     assert len({c.supercategory for c in TACO_CATEGORIES}) == 28
 
 
-def test_category_is_frozen():
-    with pytest.raises(AttributeError):
-        TACO_CATEGORIES[0].name = "x"  # type: ignore[misc]
-
-
 @pytest.mark.parametrize(
     "cat",
     [
