@@ -6,6 +6,7 @@ import sys
 
 import imageio.v3 as iio
 import numpy as np
+import yaml
 
 from wastesort.world.taxonomy import KINDS
 
@@ -78,8 +79,11 @@ def test_taco_convert_maps_categories_to_our_kinds(tmp_path):
     np.testing.assert_allclose([float(v) for v in train[1:5]], [0.1, 0.1, 0.3, 0.1])
     test = (out / "labels" / "test" / "batch_1_000002.txt").read_text().split()
     assert test[0] == str(KINDS.index("plastic_bottle"))
-    assert (out / "images" / "train" / "batch_1_000001.jpg").exists()
-    assert (out / "data.yaml").is_file()
+    for split, name in (("train", "000001.jpg"), ("test", "000002.jpg")):  # linked to its source
+        link = out / "images" / split / f"batch_1_{name}"
+        assert link.resolve() == (tmp_path / "batch_1" / name).resolve()
+    data = yaml.safe_load((out / "data.yaml").read_text())
+    assert data["path"] == str(out.resolve()) and data["names"] == dict(enumerate(KINDS))
 
 
 def test_taco_convert_bad_file_is_exit_2(tmp_path):
