@@ -65,16 +65,17 @@ def test_cli_generates_and_resumes(tmp_path):
     anns = sorted((out / "ann").glob("*.json"))
     assert len(anns) == 10
     first = {p.name: p.read_bytes() for p in (out / "images").rglob("*.png")}
-    # Interrupt: lose the last scene's marker and one image, then rerun the same command.
+    # Interrupt: lose the last image's marker and the image, then rerun the same command.
     anns[-1].unlink()
-    kept = out / "images" / "train" / (anns[0].stem + ".png")
-    kept_mtime = kept.stat().st_mtime_ns if kept.exists() else None
+    next((out / "images").rglob(anns[-1].stem + ".png")).unlink()
+    # The image before it is of the same scene, which the rerun replays without rendering it.
+    kept = next((out / "images").rglob(anns[-2].stem + ".png"))
+    kept_mtime = kept.stat().st_mtime_ns
     r = subprocess.run(args, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "images rendered" in r.stdout
     again = {p.name: p.read_bytes() for p in (out / "images").rglob("*.png")}
-    if kept_mtime is not None:
-        assert kept.stat().st_mtime_ns == kept_mtime  # a finished image is not rendered again
+    assert kept.stat().st_mtime_ns == kept_mtime  # a finished image is not rendered again
     assert again == first  # same seed, same renders
     coco = COCO(str(out / "coco_train.json"))
     assert len(coco.getImgIds()) == 8 and len(coco.getAnnIds()) > 0
