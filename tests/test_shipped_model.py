@@ -108,7 +108,10 @@ def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
     r = wastesort("eval-detector", "--data", str(data), "--split", "all", "--json")
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)
-    assert got["images"] == 4 and got["latency_ms_median"] > 0
+    assert got["images"] == 4
+    # A 640 × 480 frame takes tens of milliseconds (MODEL_CARD.md): not the fraction of a
+    # millisecond of a frame not run, nor a figure in seconds or microseconds.
+    assert 1.0 < got["latency_ms_median"] <= got["latency_ms_p95"] < 5000.0
     for key in ("box_map50", "box_map75", "mask_map50", "mask_map75", "mask_map50_95"):
         assert 0.0 <= got[key] <= 1.0, key
     # Other kinds only add chances to match an item; they take none away on so few items.
