@@ -13,9 +13,13 @@ from wastesort.world.robots import (
 from wastesort.world.scene import new_world_spec
 
 
-@pytest.mark.parametrize("robot", [UR5E, PANDA, IIWA14, ROBOTIQ_2F85])
-def test_menagerie_robots_load(robot):
-    assert load_spec(robot).compile().nq > 0
+@pytest.mark.parametrize(
+    "robot, nq, nu",
+    [(UR5E, 6, 6), (PANDA, 9, 8), (IIWA14, 7, 7), (ROBOTIQ_2F85, 8, 1)],
+)
+def test_menagerie_robots_load(robot, nq, nu):
+    m = load_spec(robot).compile()  # the Panda's two fingers and the 2F-85's linkage: one actuator
+    assert (m.nq, m.nu) == (nq, nu)
 
 
 def test_missing_model_is_one_line_saying_how_to_get_it(tmp_path, monkeypatch):
