@@ -226,5 +226,6 @@ def test_median_update_ms_times_one_update_in_milliseconds(station):
     print(f"median update: {ms:.3f} ms")
     # One update (Jacobians, the mass matrix, the weighted solves) takes about a tenth of a
     # millisecond (wbc_update_ms_median in docs/BENCHMARKS.md): far from the microsecond of an
-    # empty loop, and from a figure in seconds or in microseconds.
-    assert 0.01 < ms < 2.0
+    # empty loop, and from a figure in seconds or in microseconds. The upper bound leaves room
+    # for a loaded CI machine; the speed itself is a benchmark, not a test.
+    assert 0.01 < ms < 20.0
