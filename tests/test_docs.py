@@ -121,11 +121,7 @@ def test_help_exits_zero_for_every_command_the_docs_show(path):
 
 
 def test_readme_links_into_benchmarks_land_on_a_heading():
-    def anchor(heading: str) -> str:
-        return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
-
-    benchmarks = (REPO / "docs" / "BENCHMARKS.md").read_text()
-    anchors = {anchor(h) for h in re.findall(r"^#+ (.+)$", benchmarks, flags=re.M)}
+    anchors = set(_sections((REPO / "docs" / "BENCHMARKS.md").read_text()))
     links = re.findall(r"BENCHMARKS\.md#([\w-]+)", (REPO / "README.md").read_text())
     assert links
     assert not [a for a in links if a not in anchors]
@@ -137,3 +133,26 @@ def test_a_renamed_option_or_command_is_caught():
     assert _problems("wastesort rum --seed 0")
     assert _problems("wastesort bench sim|motoin --json")
     assert _problems("wastesort bench sim|motion --json") == []
+
+
+def _sections(markdown: str) -> dict[str, str]:
+    """Each heading's anchor → the text under it, down to the next heading of any level."""
+    parts = re.split(r"^(#+ .+)$", markdown, flags=re.M)
+    return {_anchor(h.lstrip("#")): body for h, body in zip(parts[1::2], parts[2::2])}
+
+
+def _anchor(heading: str) -> str:
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_every_headline_figure_in_the_readme_is_in_the_benchmarks_section_it_links():
+    sections = _sections((REPO / "docs" / "BENCHMARKS.md").read_text())
+    readme = (REPO / "README.md").read_text()
+    links = re.findall(r"\[([^\]]+)\]\(docs/BENCHMARKS\.md#([\w-]+)\)", readme)
+    assert len(links) >= 8
+    for text, anchor in links:
+        figures = re.findall(r"\d[\d,]*(?:\.\d+)?", text.replace("×", " "))
+        assert figures, text
+        shown = set(re.findall(r"\d[\d,]*(?:\.\d+)?", sections[anchor]))
+        missing = [f for f in figures if f not in shown]
+        assert not missing, f"README's {text!r}: {missing} not in BENCHMARKS #{anchor}"
