@@ -14,13 +14,13 @@ from wastesort.perceive.classify import DetectorClassifier
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.sense.snapshot import capture_all
-from wastesort.stations.calibration import support_plane
-from wastesort.stations.pick import (
+from wastesort.skills.pick import (
     PRESHAPE_LEAD_S,
     pick_moving,
     same_branch,
     solve_in_branch,
 )
+from wastesort.stations.calibration import support_plane
 from wastesort.stations.stage import start_state
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items

@@ -9,7 +9,7 @@ import mujoco
 import pytest
 
 from wastesort.bench.episodes import EpisodeBench, done_rows, settings
-from wastesort.stations.conveyor_run import RunConfig, run
+from wastesort.runs.conveyor import RunConfig, run
 
 KEYS = (
     "station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen",
@@ -178,7 +178,7 @@ def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():
 
 
 def test_cycle_times_are_read_from_the_event_log():
-    from wastesort.stations.run_report import cycle_times
+    from wastesort.runs.report import cycle_times
 
     events = [{"t": 1.0, "event": "reach"}, {"t": 1.5, "event": "close"},
               {"t": 3.0, "event": "grasped"}, {"t": 4.5, "event": "released"},
@@ -189,7 +189,7 @@ def test_cycle_times_are_read_from_the_event_log():
 
 
 def test_the_time_budget_charges_each_state_until_the_next_and_adds_up():
-    from wastesort.stations.run_report import time_budget
+    from wastesort.runs.report import time_budget
 
     events = [{"t": 3.0, "event": "belt_speed"}, {"t": 3.1, "event": "seen", "lot": 4},
               {"t": 3.2, "event": "reach"}, {"t": 4.4, "event": "close"},
@@ -208,7 +208,7 @@ def test_a_run_video_holds_both_cameras_side_by_side(tmp_path):
     import imageio.v3 as iio
 
     from wastesort import stations
-    from wastesort.stations.video import Video
+    from wastesort.runs.video import Video
     from wastesort.world.config_file import station_layout
 
     st = stations.build("conveyor", station_layout("conveyor", items_on_belt=2), 0)
@@ -262,8 +262,8 @@ def test_after_an_arc_throw_the_next_pick_takes_over_the_braking_arm():
     # the next item start while it still brakes from the throw.
     import numpy as np
 
-    from wastesort.stations.conveyor_run import ConveyorRun
-    from wastesort.stations.run_report import STATE_OF_EVENT
+    from wastesort.runs.conveyor import ConveyorRun
+    from wastesort.runs.report import STATE_OF_EVENT
 
     r = ConveyorRun(RunConfig(throw="arc", masks="truth", seed=3), None, None)
     speed = {}

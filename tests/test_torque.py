@@ -12,7 +12,7 @@ from wastesort.errors import ConfigError
 from wastesort.motion.limits import InertiaBudget
 from wastesort.motion.torque import TorqueCheck
 from wastesort.motion.trajectory import plan_joint_move
-from wastesort.stations.pick import solve_in_branch
+from wastesort.skills.pick import solve_in_branch
 from wastesort.world.config_file import station_layout
 
 

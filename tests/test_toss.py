@@ -173,14 +173,14 @@ def test_a_real_arc_throw_lands_in_its_bin(tmp_path):
 def test_arc_release_states_move_the_tool_as_ballistics_asks():
     from wastesort import stations
     from wastesort.motion.cartesian import tcp_jacobian
-    from wastesort.stations.arc_throw import (
+    from wastesort.skills.arc_throw import (
         ArcGrid,
         arc_trajectory,
         plan_bin_arcs,
         release_state,
     )
-    from wastesort.stations.pick import SPEED_FRACTION
-    from wastesort.stations.throw import bin_target, toss_limits
+    from wastesort.skills.pick import SPEED_FRACTION
+    from wastesort.skills.throw import bin_target, toss_limits
     from wastesort.world.config_file import station_layout
 
     st = stations.build("conveyor", station_layout("conveyor", items=1, items_on_belt=0), seed=0)
@@ -217,7 +217,7 @@ def test_the_bins_tosses_do_not_depend_on_where_the_arm_stands():
     import mujoco
 
     from wastesort import stations
-    from wastesort.stations.throw import bin_target, plan_bin_tosses, toss_limits
+    from wastesort.skills.throw import bin_target, plan_bin_tosses, toss_limits
     from wastesort.toss.ballistics import ReleaseNoise
     from wastesort.world.config_file import station_layout
 
@@ -236,7 +236,7 @@ def test_the_bins_tosses_do_not_depend_on_where_the_arm_stands():
 
 
 def test_toss_headings_keep_the_pads_level_and_turn_the_wrist_least():
-    from wastesort.stations.throw import base_turned, toss_rotations
+    from wastesort.skills.throw import base_turned, toss_rotations
 
     u = np.array([0.0, -1.0, 0.0])  # thrown toward -y
     R_now = np.diag([1.0, -1.0, -1.0])  # tool down, closing axis (TCP y) along -y

@@ -154,7 +154,7 @@ def test_fenced_json_is_accepted_and_extra_fields_are_not():
 def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
     """The whole run with its material labels from the (local) VLM: it says every crop is
     metal, so everything the arm releases goes to the metal bin, whatever it really is."""
-    from wastesort.stations.conveyor_run import RunConfig, run
+    from wastesort.runs.conveyor import RunConfig, run
 
     vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
     cfg = RunConfig(

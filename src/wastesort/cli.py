@@ -470,9 +470,9 @@ def run_station(
 ) -> None:
     """The main job: sort what the belt brings, closed-loop, and report how it went."""
     from wastesort.perceive.vlm import VlmSettings
-    from wastesort.stations.conveyor_run import RunConfig, run
-    from wastesort.stations.run_report import write_outputs
-    from wastesort.stations.video import Video
+    from wastesort.runs.conveyor import RunConfig, run
+    from wastesort.runs.report import write_outputs
+    from wastesort.runs.video import Video
 
     if station != "conveyor":
         raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
@@ -515,7 +515,7 @@ def move_demo(
 
     from wastesort import stations
     from wastesort.errors import ConfigError
-    from wastesort.stations.move_demo import DEMO_CAMERA, DEMOS, Recorder
+    from wastesort.runs.move_demo import DEMO_CAMERA, DEMOS, Recorder
     from wastesort.world.config_file import station_layout
 
     layout = station_layout(station)
@@ -724,7 +724,7 @@ def bench_run(
 ) -> None:
     """Episodes of the main job in a process pool, resumable; means with 95 % intervals."""
     from wastesort.bench.episodes import EpisodeBench, run_episodes
-    from wastesort.stations.conveyor_run import RunConfig
+    from wastesort.runs.conveyor import RunConfig
 
     if station != "conveyor":
         raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")

@@ -19,7 +19,7 @@ from scipy import stats
 
 from wastesort.errors import ConfigError
 from wastesort.perceive.tracking import fit_offset
-from wastesort.stations.conveyor_run import PLACEMENTS, RunConfig, run
+from wastesort.runs.conveyor import PLACEMENTS, RunConfig, run
 
 from .grasp import in_pool, wilson95
 

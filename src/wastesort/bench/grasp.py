@@ -33,8 +33,8 @@ from wastesort.perceive.pipeline import PerceptionSettings, by_nearness, perceiv
 from wastesort.sense.camera import one_render_thread
 from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
+from wastesort.skills.pick import UNREACHABLE, pick
 from wastesort.stations.calibration import support_plane
-from wastesort.stations.pick import UNREACHABLE, pick
 from wastesort.stations.stage import settle
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items

@@ -19,10 +19,10 @@ import numpy as np
 
 from wastesort.errors import ConfigError
 from wastesort.grasp.hand import robotiq_2f85
-from wastesort.stations.arc_throw import arc_toss, arcs_for
-from wastesort.stations.conveyor_run import THROWS
-from wastesort.stations.pick import pick
-from wastesort.stations.throw import bin_target, toss, toss_limits, tosses_for
+from wastesort.runs.conveyor import THROWS
+from wastesort.skills.arc_throw import arc_toss, arcs_for
+from wastesort.skills.pick import pick
+from wastesort.skills.throw import bin_target, toss, toss_limits, tosses_for
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability
 from wastesort.toss.release import plan_release
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual
@@ -169,7 +169,7 @@ def theta_sweep(noises: dict[str, ReleaseNoise], bin_index: int = 1, seed: int =
     (ballistics alone, as the paper computed it) and once over the lines the UR5e can follow
     within its joint limits."""
     from wastesort import stations
-    from wastesort.stations.throw import TossGrid, can_follow, toss_starts
+    from wastesort.skills.throw import TossGrid, can_follow, toss_starts
     from wastesort.world.config_file import station_layout
 
     st = stations.build("conveyor", station_layout("conveyor"), seed)

@@ -32,19 +32,19 @@ from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.occlusion import MAX_OCCLUDED
 from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocities
 from wastesort.perceive.vlm import VlmSettings
+from wastesort.skills.arc_throw import arc_toss, arcs_for
+from wastesort.skills.pick import ToolMoves, follow, pick_moving, solve_in_branch
+from wastesort.skills.place import place
+from wastesort.skills.throw import at_ratio, bin_target, toss, toss_limits, tosses_for
+from wastesort.stations.stage import start_state
 from wastesort.toss.ballistics import ReleaseNoise
 from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
-from .arc_throw import arc_toss, arcs_for
 from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
-from .pick import ToolMoves, follow, pick_moving, solve_in_branch
-from .place import place
-from .run_report import RunResult, cycle_times, summarize, time_budget
+from .report import RunResult, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
-from .stage import start_state
-from .throw import at_ratio, bin_target, toss, toss_limits, tosses_for
 
 PLACEMENTS = ("toss", "place")
 THROWS = ("line", "arc")  # the conveyor paper's move_L toss, or a release at a joint move's end

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
+from wastesort.stations.stage import run_for, start_state
 from wastesort.toss.release import BinTarget
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
-from .stage import run_for, start_state
 from .throw import base_turned, toss_rotations, touches_pads
 
 

@@ -29,11 +29,11 @@ import numpy as np
 
 from wastesort.motion.cartesian import tcp_jacobian
 from wastesort.motion.trajectory import JointTrajectory, QuinticSegment, plan_joint_move, plan_stop
+from wastesort.stations.stage import start_state
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability, release_velocity
 from wastesort.toss.release import BinTarget, TossLimits
 
 from .pick import SPEED_FRACTION, solve_in_branch
-from .stage import start_state
 from .throw import (
     TossOutcome,
     base_turned,

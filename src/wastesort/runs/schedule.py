@@ -18,9 +18,8 @@ import numpy as np
 from wastesort.grasp.candidate import Grasp
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.tracking import Track, intercept
-
-from .pick import pre_grasp
-from .stage import start_state
+from wastesort.skills.pick import pre_grasp
+from wastesort.stations.stage import start_state
 
 SCHEDULES = ("fifo", "nearest")
 

@@ -15,8 +15,8 @@ from wastesort.motion.cartesian import line_in_joint_space, plan_line
 from wastesort.motion.control import cartesian_impedance
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.motion.wholebody import ARM_PRIORITY, BASE_PRIORITY, WholeBodyController
+from wastesort.skills.pick import SPEED_FRACTION
 
-from .pick import SPEED_FRACTION
 from .video import Video
 
 

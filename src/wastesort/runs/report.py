@@ -121,7 +121,7 @@ def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
 def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
     """summary.json, lots.jsonl (each item's fate), the two plots, and the MP4 if recorded;
     events.jsonl was written as the run went."""
-    from .run_plots import plot_landings, plot_throughput
+    from .plots import plot_landings, plot_throughput
 
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [out_dir / "summary.json", out_dir / "lots.jsonl"]

@@ -14,8 +14,7 @@ from wastesort.perceive.pipeline import PerceptionSettings, perceive
 from wastesort.perceive.tracking import Track
 from wastesort.perceive.vlm import VlmClassifier, VlmSettings
 from wastesort.sense.camera import RGBDCamera
-
-from .calibration import support_plane
+from wastesort.stations.calibration import support_plane
 
 
 @dataclass

@@ -13,8 +13,7 @@ from wastesort.grasp.candidate import Grasp
 from wastesort.grasp.hand import HandGeometry
 from wastesort.motion.cartesian import carried, line_in_joint_space, plan_line
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
-
-from .stage import run_for, run_until, start_state
+from wastesort.stations.stage import run_for, run_until, start_state
 
 UNREACHABLE = "pre-grasp pose unreachable"
 NO_MEETING = "no time found to meet the item: it moves away faster than the arm closes in"
