@@ -72,9 +72,11 @@ def test_gripper_holds_its_grip_force_and_lifts_a_can(force_n):
     assert abs(min(fl, fr) - force_n) <= 0.5
     assert max(fl, fr) <= force_n + 1.0
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]
+    assert st.drive.gripper.holds(d)  # what the robot senses agrees
     _move_tcp_to(st, X_ready)
     assert st.scene.p_W(0)[2] > p_item[2] + 0.1  # lifted with the gripper
     assert st.drive.gripper.held_body(d) == st.scene.item_body[0]
+    assert st.drive.gripper.holds(d)
     assert st.scene.model.opt.noslip_iterations > 0  # while the pads hold
     st.drive.gripper.open(d)
     assert st.scene.model.opt.noslip_iterations == 0
@@ -105,13 +107,29 @@ def test_pads_that_hit_an_item_at_speed_keep_hold_of_it(kind):
     assert min(_mean_pad_forces(st, 0.05)) >= 20.0
 
 
+def test_what_the_gripper_holds_is_decided_from_its_pad_forces_and_gap_alone():
+    """The robot's reading of its hand: pad forces and the finger gap, no body identities. Two
+    different bodies under the pads are held as one item is; a lone pad's force is not a grip."""
+    from wastesort.motion.gripper import EMPTY_MARGIN_M, GripReading, reading_holds
+
+    st, _, _ = _grip_scene()
+    closed = st.drive.gripper.pads.closed_gap_m
+    assert reading_holds(GripReading(5.0, 5.0, closed + 0.03), 0.5, closed)
+    assert not reading_holds(GripReading(5.0, 0.2, closed + 0.03), 0.5, closed)
+    assert not reading_holds(GripReading(5.0, 5.0, closed + EMPTY_MARGIN_M / 2), 0.5, closed)
+
+
 def test_empty_close_holds_nothing():
     st, _, _ = _grip_scene()
     st.drive.gripper.close(3.0)
     st.run(1.0)
-    assert st.drive.gripper.held_body(st.scene.data) is None
-    assert st.scene.model.opt.noslip_iterations == 0  # pads on each other hold nothing
     d = st.scene.data
+    assert st.drive.gripper.held_body(d) is None
+    # Pads pressed on each other: both sense a force, but the fingers met, so nothing is held.
+    reading = st.drive.gripper.read(d)
+    assert min(reading.left_n, reading.right_n) > 1.0
+    assert not st.drive.gripper.holds(d)
+    assert st.scene.model.opt.noslip_iterations == 0  # pads on each other hold nothing
     assert d.ctrl[st.drive.gripper.act] == st.drive.gripper.pads.closed_ctrl  # ran to the end stop
 
 

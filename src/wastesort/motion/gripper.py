@@ -1,4 +1,5 @@
-"""Parallel grippers: open, close on an item and hold a grip force, and say what is held.
+"""Parallel grippers: open, close on an item and hold a grip force, and say whether they hold
+something from what a real gripper senses: each pad's force and the gap between the pads.
 
 GarbageNet closes its fingers "until a force of 3 N is sensed". MuJoCo gives the force directly:
 the sum of normal contact forces on each finger pad. Closing ramps the actuator command up at a
@@ -26,6 +27,10 @@ HOLD_NOSLIP_ITERATIONS = 10
 # actuator force near its limit and up to 50 at light grips, so this settles in 10 to 50 ms.
 GRIP_GAIN = 2.0
 
+# Fingers that stop at least this much short of their gap closed on nothing hold something: the
+# thinnest item (a flattened bag, 20 mm) is ten times that.
+EMPTY_MARGIN_M = 0.002
+
 
 @dataclass(frozen=True)
 class FingerPads:
@@ -35,13 +40,26 @@ class FingerPads:
     right: str
     open_ctrl: float
     closed_ctrl: float
+    closed_gap_m: float  # between the pads' origins when closed on nothing (measured in MuJoCo)
+
+
+@dataclass(frozen=True)
+class GripReading:
+    """What the gripper itself reports: each pad's normal force and the gap between the pads.
+    A decision about what the hand holds takes this, never the simulator's bodies."""
+
+    left_n: float
+    right_n: float
+    gap_m: float
 
 
 def finger_pads(unit: ArmUnit) -> FingerPads:
     if unit.robot == "panda":
-        return FingerPads(unit.prefix + "left_finger", unit.prefix + "right_finger", 255.0, 0.0)
+        return FingerPads(
+            unit.prefix + "left_finger", unit.prefix + "right_finger", 255.0, 0.0, 0.0
+        )
     g = unit.prefix + "gripper/"
-    return FingerPads(g + "left_pad", g + "right_pad", 0.0, 255.0)
+    return FingerPads(g + "left_pad", g + "right_pad", 0.0, 255.0, 0.0148)
 
 
 class Gripper:
@@ -95,15 +113,26 @@ class Gripper:
     def gap(self, data: mujoco.MjData) -> float:
         return float(np.linalg.norm(data.xpos[self.left] - data.xpos[self.right]))
 
+    def read(self, data: mujoco.MjData) -> GripReading:
+        fl, fr, _, _ = self.pad_forces(data)
+        return GripReading(fl, fr, self.gap(data))
+
+    def holds(self, data: mujoco.MjData, min_force_n: float = 0.5) -> bool:
+        """Both pads press with at least `min_force_n` and the fingers stopped short of meeting:
+        something is between them (the 2F-85's own object detection works the same way)."""
+        return reading_holds(self.read(data), min_force_n, self.pads.closed_gap_m)
+
     def update(self, data: mujoco.MjData) -> None:
         """Call every physics step while closing."""
         if not self.closing:
             return
         dt = self.model.opt.timestep
-        fl, fr, tl, tr = self.pad_forces(data)
+        reading = self.read(data)
+        fl, fr = reading.left_n, reading.right_n
         lo, hi = sorted((self.pads.open_ctrl, self.pads.closed_ctrl))
         if self._grip is None:
-            if not tl & tr:  # not yet both on one thing (pads meeting each other: an empty close)
+            # Not yet both pads on something short of meeting (on each other: an empty close).
+            if not reading_holds(reading, 1e-9, self.pads.closed_gap_m):
                 data.ctrl[self.act] = np.clip(data.ctrl[self.act] + self.rate * dt, lo, hi)
                 return
             self._grip = self._sign * float(data.actuator_force[self.act])
@@ -120,9 +149,15 @@ class Gripper:
         data.ctrl[self.act] = np.clip(ctrl, lo, hi)
 
     def held_body(self, data: mujoco.MjData, min_force_n: float = 0.5) -> int | None:
-        """The body both pads press on with at least `min_force_n`, if any."""
+        """The body both pads press on with at least `min_force_n`, if any: the simulator's
+        truth, for the books and the benches, never for the robot's decisions."""
         fl, fr, tl, tr = self.pad_forces(data)
         both = tl & tr
         if both and min(fl, fr) >= min_force_n:
             return int(min(both))
         return None
+
+
+def reading_holds(r: GripReading, min_force_n: float, closed_gap_m: float) -> bool:
+    """Both pads press with at least `min_force_n` and the gap is short of closed on nothing."""
+    return min(r.left_n, r.right_n) >= min_force_n and r.gap_m > closed_gap_m + EMPTY_MARGIN_M

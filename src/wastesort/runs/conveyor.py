@@ -297,7 +297,7 @@ class ConveyorRun:
                     "true_width_m": round(float(np.ptp(sc.item_vertices_W(item) @ closing_W)), 4),
                     "pad_on_item": bool(sc.item_body[item] in on_left | on_right),
                 }
-            self.log.add(t, "close", lot=None if lot is None else lot.lot, **books)
+            self.log.add(t, "close", lot=_lot_no(lot), **books)
 
         self.st.watchers.append(watch)
         return watch
@@ -345,7 +345,7 @@ class ConveyorRun:
         err = (
             None if p_true is None else np.linalg.norm((track.at(d.time, self.speed) - p_true)[:2])
         )
-        log.add(d.time, "reach", lot=None if lot is None else lot.lot,
+        log.add(d.time, "reach", lot=_lot_no(lot),
                 p_meet=[round(float(x), 3) for x in choice.p_meet_W],
                 track_error_m=None if err is None else round(float(err), 4))  # fmt: skip
         stats["grasps_attempted"] += 1
@@ -357,18 +357,22 @@ class ConveyorRun:
                           preshape_margin_m=cfg.preshape_margin_m, tool=cfg.tool,
                           handoff_m=self._handoff_m())  # fmt: skip
         st.watchers.remove(watch_close)
-        # What the pads hold may be a neighbour of the item aimed at: the robot cannot tell, and
-        # the books follow what it really holds.
+        # The robot decides from its gripper's reading (both pads pressing, the fingers short
+        # of meeting). The books follow what the pads hold in truth, which may be a neighbour of
+        # the item aimed at, or nothing the books know.
         body = st.drive.gripper.held_body(d)
         bodies = list(st.scene.item_body)
         held_item = bodies.index(body) if body in bodies else -1
-        if held_item >= 0 and held_item != item:
-            log.add(d.time, "grasped_other", lot=None if lot is None else lot.lot)
+        if out.holds and held_item >= 0 and held_item != item:
+            log.add(d.time, "grasped_other", lot=_lot_no(lot))
             item, lot = held_item, self.ledger.lot_of(held_item)
-        if held_item < 0 or lot is None:  # empty pads, or pressing on each other
+        if out.holds and (held_item < 0 or lot is None):  # the books watch nothing it throws
+            log.add(d.time, "holds_unknown", lot=_lot_no(lot))
+            item, lot = None, None
+        if not out.holds:  # empty pads, or pressing on each other
             _, _, left, right = st.drive.gripper.pad_forces(d)
             touched = sorted(bodies.index(b) if b in bodies else -1 for b in left | right)
-            log.add(d.time, "grasp_failed", lot=None if lot is None else lot.lot,
+            log.add(d.time, "grasp_failed", lot=_lot_no(lot),
                     reason=out.reason or "nothing held", touched=touched,
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
             st.drive.gripper.open(d)
@@ -376,7 +380,7 @@ class ConveyorRun:
             return False
         stats["grasps_succeeded"] += 1
         bin_name, kind = track.label, now.objects[k].kind
-        log.add(d.time, "grasped", lot=lot.lot, label=kind, bin=bin_name)
+        log.add(d.time, "grasped", lot=_lot_no(lot), label=kind, bin=bin_name)
         self.look()  # the arm is up and leaving: the look before the one after the release
         site, target = self.sites[bin_name], self.targets[bin_name]
         ran, reason = False, ""
@@ -404,23 +408,25 @@ class ConveyorRun:
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":
-                log.add(d.time, "place_instead", lot=lot.lot, reason=reason)
+                log.add(d.time, "place_instead", lot=_lot_no(lot), reason=reason)
             # Dropped from above the belt's height: a joint move down to the rim from the belt
             # swings the hand through the belt's edge.
             above = st.belt.top_z + 0.1 - float(target.p_W[2])
-            res = place(
-                st, st.scene.item_body[item], target, above, speed_fraction=cfg.speed_fraction
-            )
+            body = None if item is None else st.scene.item_body[item]
+            res = place(st, body, target, above, speed_fraction=cfg.speed_fraction)
             ran, held_at_open, reason = res.placed, res.held_at_open, res.reason
         if not ran or not held_at_open:  # no toss it could run, or it slipped out on the way
-            log.add(d.time, "dropped", lot=lot.lot, reason=reason or "slipped before the release")
+            log.add(d.time, "dropped", lot=_lot_no(lot),
+                    reason=reason or "slipped before the release")  # fmt: skip
             st.drive.gripper.open(d)
             stats["dropped"] += 1
-            self.ledger.dropped(lot)
+            if lot is not None:
+                self.ledger.dropped(lot)
             return True
         stats["released"] += 1
-        log.add(d.time, "released", lot=lot.lot, target=site.name)
-        self.ledger.released(lot, site.name, bin_name)
+        log.add(d.time, "released", lot=_lot_no(lot), target=site.name)
+        if lot is not None:
+            self.ledger.released(lot, site.name, bin_name)
         return True
 
     def _handoff_m(self) -> float | None:
@@ -460,6 +466,10 @@ class ConveyorRun:
                 }
             )
         return RunResult(summary, self.log.events, self.ledger.rows(), bins)
+
+
+def _lot_no(lot) -> int | None:
+    return None if lot is None else lot.lot
 
 
 def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,

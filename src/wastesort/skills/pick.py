@@ -45,8 +45,9 @@ class ToolMoves:
 @dataclass(frozen=True)
 class PickOutcome:
     reached: bool
-    held_body: int | None  # what both pads hold after the lift and hold
+    held_body: int | None  # what both pads hold after the lift: the simulator's, for the books
     reason: str = ""
+    holds: bool = False  # what the gripper senses after the lift: the robot decides on this
 
 
 def follow(station, plan: PlanResult, settle_s: float = 0.2) -> None:
@@ -142,7 +143,7 @@ def pick(
         return PickOutcome(True, None, lift.reason)
     follow(station, lift)
     run_for(station, hold_s)
-    return PickOutcome(True, drive.gripper.held_body(d))
+    return _outcome(drive, d)
 
 
 def pick_moving(
@@ -243,9 +244,7 @@ def _close_and_lift(
         return PickOutcome(True, None, dwell.reason)
     drive.gripper.close(force_n)
     drive.servo.follow(dwell.trajectory, d.time)
-    gripped = run_until(
-        station, lambda: drive.gripper.held_body(d, GRIP_READY * force_n) is not None, close_s
-    )
+    gripped = run_until(station, lambda: drive.gripper.holds(d, GRIP_READY * force_n), close_s)
     # The lift starts from the dwell where it was cut: both move with the belt there.
     q = dwell.trajectory.at(gripped)[0]
     X = drive.ik.fk(q)
@@ -258,7 +257,12 @@ def _close_and_lift(
     else:
         drive.servo.follow(lift.trajectory, d.time)
         run_for(station, _time_risen(drive, lift.trajectory, X[2, 3] + handoff_m))
-    return PickOutcome(True, drive.gripper.held_body(d))
+    return _outcome(drive, d)
+
+
+def _outcome(drive, d) -> PickOutcome:
+    """A pick that reached its item: what the gripper senses, and what it holds in truth."""
+    return PickOutcome(True, drive.gripper.held_body(d), holds=drive.gripper.holds(d))
 
 
 def _time_risen(drive, trajectory, z_W: float, dt: float = 0.01) -> float:

@@ -64,14 +64,16 @@ def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
 
 def place(
     station,
-    body: int,
+    body: int | None,
     target: BinTarget,
     above_m: float = 0.12,
     open_s: float = 0.25,
     speed_fraction: float = SPEED_FRACTION,
 ) -> PlaceOutcome:
     """Move the held item over `target`, open, and wait `open_s` for the pads to let go. From a
-    moving arm (a lift handed on to a throw that found no plan) the move takes over its plan."""
+    moving arm (a lift handed on to a throw that found no plan) the move takes over its plan.
+    `body` (the simulator's, for the books) says whether the pads still held it at the open;
+    None where the books cannot name it, and the gripper's reading says instead."""
     drive, d = station.drive, station.scene.data
     q0, qd0, qdd0 = start_state(drive, d)
     pose = drop_pose(station, target, above_m, q0)
@@ -89,7 +91,7 @@ def place(
     for m in moves[:-1]:
         follow(station, m, settle_s=0.0)
     follow(station, moves[-1], settle_s=0.05)
-    held = touches_pads(drive.gripper, d, body)
+    held = drive.gripper.holds(d) if body is None else touches_pads(drive.gripper, d, body)
     drive.gripper.open(d)
     run_for(station, open_s)
     return PlaceOutcome(True, "", held)

@@ -241,18 +241,31 @@ def soonest_likely(plans: list, nearest_within: float | None, attempt, none_reas
 
 
 def let_go(
-    station, item: int, t_open: float, t_run: float, rim_z: float, watch_s: float, t_began: float
+    station,
+    item: int | None,
+    t_open: float,
+    t_run: float,
+    rim_z: float,
+    watch_s: float,
+    t_began: float,
 ) -> TossOutcome:
     """With the arm on a throw that runs `t_run` from now: the open command `t_open` from now,
     then watch the item leave the pads, come down through `rim_z` and come to rest (for
-    `watch_s` after the throw ends). `t_began`: when the throw's first move began."""
+    `watch_s` after the throw ends). `t_began`: when the throw's first move began. The watching
+    is the books' (the simulator's truth); `item` None watches nothing."""
     sc, gripper = station.scene, station.drive.gripper
     d = sc.data
     arm_s = d.time - t_began + t_run
     steps = lambda s: range(round(s / sc.model.opt.timestep))  # noqa: E731
-    body = sc.item_body[item]
     for _ in steps(t_open):
         station.step()
+    if item is None:  # the hand holds what the books cannot name: throw it, watch nothing
+        held_at_open = gripper.holds(d)
+        gripper.open(d)
+        for _ in steps(t_run - t_open + watch_s):
+            station.step()
+        return TossOutcome(True, "", held_at_open, arm_s=arm_s)
+    body = sc.item_body[item]
     held_at_open = touches_pads(gripper, d, body)  # else it slipped out on the way
     gripper.open(d)
     t0, released = d.time, None
