@@ -441,8 +441,10 @@ def fit_grasp_scorer(
 @app.command("run")
 @user_errors
 def run_station(
-    station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
-    placement: str = typer.Option("toss", help="toss | place"),
+    station: str = typer.Option("conveyor", help="conveyor | pedestals"),
+    placement: str | None = typer.Option(
+        None, help="toss | place (conveyor, default toss); place (pedestals, the default)"
+    ),
     throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
     items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
     minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
@@ -452,7 +454,11 @@ def run_station(
     masks: str = typer.Option(
         "model", help="model (the shipped detector's) | truth (the simulator's)"
     ),
-    picker: str = typer.Option("center", help="center (2D, the conveyor paper's) | gpd"),
+    picker: str | None = typer.Option(
+        None,
+        help="center | gpd | antipodal; default center (2D, the conveyor paper's) on the "
+        "conveyor, antipodal (DrakeSort's) on the pedestals",
+    ),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
     item_velocity: str = typer.Option(
         "belt", help="What carries a track between looks: belt (its speed) | own (each item's)."
@@ -461,25 +467,44 @@ def run_station(
     residual: bool = typer.Option(True, help="Correct each kind's toss by the shipped residual."),
     config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     out: Path | None = typer.Option(None, help="Folder for summary, events, plots (and video)."),
-    video: bool = typer.Option(False, "--video", help="Also write run.mp4 (overhead + side)."),
+    video: bool = typer.Option(
+        False,
+        "--video",
+        help="Also write run.mp4 (conveyor: overhead + side; pedestals: overview).",
+    ),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
     vlm_base_url: str | None = typer.Option(None, help="OpenAI-compatible endpoint."),
     vlm_api_key: str | None = typer.Option(None, help="Key for the endpoint."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """The main job: sort what the belt brings, closed-loop, and report how it went."""
+    """A station sorting closed-loop (the conveyor: what the belt brings; the pedestals: every
+    item on them), and how it went."""
     from wastesort.perceive.vlm import VlmSettings
-    from wastesort.runs.conveyor import RunConfig, run
     from wastesort.runs.report import write_outputs
     from wastesort.runs.video import Video
 
-    if station != "conveyor":
-        raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
+    if station not in ("conveyor", "pedestals"):
+        raise ConfigError("station", f"runs are built for conveyor and pedestals, not {station!r}")
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
-    cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks, picker,
-                    schedule, seed, residual, vlm=vlm, item_velocity=item_velocity,
-                    layout_file=None if config is None else str(config), throw=throw)  # fmt: skip
+    layout_file = None if config is None else str(config)
+    if station == "pedestals":
+        from wastesort.runs.pedestals import PedestalsRunConfig, run
+
+        placement = placement or "place"
+        cfg = PedestalsRunConfig(placement, minutes, items, classifier, masks,
+                                 picker or "antipodal", seed, vlm=vlm,
+                                 layout_file=layout_file)  # fmt: skip
+        cameras = ("overview",)
+    else:
+        from wastesort.runs.conveyor import RunConfig, run
+
+        placement = placement or "toss"
+        cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks,
+                        picker or "center", schedule, seed, residual, vlm=vlm,
+                        item_velocity=item_velocity, layout_file=layout_file,
+                        throw=throw)  # fmt: skip
+        cameras = ("overhead", "side")
     cfg.validate()
     if masks == "model":
         from wastesort.perceive.detector import Detector
@@ -487,13 +512,13 @@ def run_station(
         Detector(model, threads=1)  # a missing or broken model fails here, before the run
     if out is not None and out.exists() and not out.is_dir():
         raise ConfigError("out", f"{out} is a file, not a folder")
-    recording = Video() if video else None
+    recording = Video(cameras) if video else None
     result = with_bar(f"{placement} run, {minutes:g} simulated min", round(60 * minutes),
                       lambda a: run(cfg, model, out, a, recording))  # fmt: skip
     if out is not None:
         write_outputs(result, out, recording)
     skip = ("purity_by_bin", "time_budget_s")
-    report(result.summary, as_json, f"conveyor {placement} run, seed {seed}", skip)
+    report(result.summary, as_json, f"{station} {placement} run, seed {seed}", skip)
     if not as_json:
         console.print(f"purity by bin: {result.summary['purity_by_bin']}")
         console.print(f"simulated seconds by state: {result.summary['time_budget_s']}")
@@ -703,40 +728,53 @@ def fit_toss_residual(
 @bench_app.command("run")
 @user_errors
 def bench_run(
-    station: str = typer.Option("conveyor", help="The run is built for the conveyor station."),
+    station: str = typer.Option("conveyor", help="conveyor | pedestals"),
     episodes: int = typer.Option(4, help="Episodes per placement, each with its own seed."),
     workers: int = typer.Option(1, help="Processes."),
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
     out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
-    placement: list[str] = typer.Option(["toss", "place"], help="toss and/or place."),
+    placement: list[str] | None = typer.Option(
+        None, help="toss and/or place (conveyor: both by default); place (pedestals)"
+    ),
     throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
     minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
     masks: str = typer.Option("model", help="model | truth"),
     classifier: str = typer.Option("detector", help="detector | oracle"),
-    picker: str = typer.Option("center", help="center | gpd"),
+    picker: str | None = typer.Option(
+        None, help="center | gpd | antipodal (default: center, conveyor; antipodal, pedestals)"
+    ),
     schedule: str = typer.Option("fifo", help="fifo | nearest"),
     item_velocity: str = typer.Option("belt", help="belt | own"),
     config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """Episodes of the main job in a process pool, resumable; means with 95 % intervals."""
+    """Episodes of a station's closed loop in a process pool, resumable; means with 95 %
+    intervals."""
     from wastesort.bench.episodes import EpisodeBench, run_episodes
     from wastesort.runs.conveyor import RunConfig
+    from wastesort.runs.pedestals import PedestalsRunConfig
 
-    if station != "conveyor":
-        raise ConfigError("station", f"the run is built for the conveyor station, not {station!r}")
+    if station not in ("conveyor", "pedestals"):
+        raise ConfigError("station", f"runs are built for conveyor and pedestals, not {station!r}")
     if classifier == "vlm":
         raise ConfigError(
             "classifier", "bench run takes detector or oracle; vlm runs one at a time"
         )
-    cfg = RunConfig(
-        minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
-        masks=masks, picker=picker, schedule=schedule, item_velocity=item_velocity,
-        layout_file=None if config is None else str(config), throw=throw,
-    )  # fmt: skip
+    layout_file = None if config is None else str(config)
+    if station == "pedestals":
+        placement = placement or ["place"]
+        cfg = PedestalsRunConfig(minutes=minutes, classifier=classifier, masks=masks,
+                                 picker=picker or "antipodal", layout_file=layout_file)  # fmt: skip
+    else:
+        placement = placement or ["toss", "place"]
+        cfg = RunConfig(
+            minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
+            masks=masks, picker=picker or "center", schedule=schedule,
+            item_velocity=item_velocity, layout_file=layout_file, throw=throw,
+        )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()
     if masks == "model":
@@ -745,7 +783,7 @@ def bench_run(
         Detector(model, threads=1)
     total = episodes * len(placement)
     result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, workers, a))
-    report(result, as_json, f"conveyor episodes ({episodes} × {', '.join(placement)})")
+    report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
 
 
 @bench_app.command("offsets")

@@ -1,4 +1,4 @@
-"""Episodes of the main job in a pool of processes: `wastesort bench run`.
+"""Episodes of a station's closed loop in a pool of processes: `wastesort bench run`.
 
 Each episode is one `wastesort run` with its own seed (the bench's seed plus its index) and
 placement; its summary is appended to the results file as it finishes, so an interrupted bench
@@ -19,7 +19,8 @@ from scipy import stats
 
 from wastesort.errors import ConfigError
 from wastesort.perceive.tracking import fit_offset
-from wastesort.runs.conveyor import PLACEMENTS, RunConfig, run
+from wastesort.runs import conveyor, pedestals
+from wastesort.runs.conveyor import RunConfig, run
 
 from .grasp import in_pool, wilson95
 
@@ -27,19 +28,25 @@ MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accur
             "sort_accuracy", "wall_seconds")  # fmt: skip
 
 
+def _loop(cfg):
+    """The closed loop a run's configuration is for: its module (with `run` and `PLACEMENTS`)."""
+    return pedestals if isinstance(cfg, pedestals.PedestalsRunConfig) else conveyor
+
+
 @dataclass(frozen=True)
 class EpisodeBench:
     episodes: int = 4
     seed: int = 7000
     placements: tuple[str, ...] = ("toss", "place")
-    run: RunConfig = RunConfig()
+    run: RunConfig | pedestals.PedestalsRunConfig = RunConfig()
 
     def validate(self) -> None:
         if self.episodes < 1:
             raise ConfigError("episodes", f"must be >= 1, got {self.episodes}")
+        known = _loop(self.run).PLACEMENTS
         for p in self.placements:
-            if p not in PLACEMENTS:
-                raise ConfigError("placement", f"unknown {p!r}; known: {', '.join(PLACEMENTS)}")
+            if p not in known:
+                raise ConfigError("placement", f"unknown {p!r}; known: {', '.join(known)}")
         self.run.validate()
 
 
@@ -66,8 +73,8 @@ def settings(bench: EpisodeBench) -> dict:
     return json.loads(json.dumps(cfg | {"bench_seed": bench.seed, "versions": stack_versions()}))
 
 
-def _one(cfg: RunConfig, episode: int, model: Path | None) -> dict:
-    return {"episode": episode} | run(cfg, model).summary
+def _one(cfg, episode: int, model: Path | None) -> dict:
+    return {"episode": episode} | _loop(cfg).run(cfg, model).summary
 
 
 def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
@@ -127,9 +134,12 @@ def mean_ci95(values: list[float]) -> dict:
 
 
 def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
-    out: dict = {"episodes": bench.episodes, "seed": bench.seed, "minutes": bench.run.minutes,
-                 "masks": bench.run.masks, "belt_speed": bench.run.belt_speed,
-                 "feed_rate": bench.run.feed_rate, "versions": stack_versions()}  # fmt: skip
+    cfg = bench.run
+    out: dict = {"station": _loop(cfg).__name__.rsplit(".", 1)[-1], "episodes": bench.episodes,
+                 "seed": bench.seed, "minutes": cfg.minutes, "masks": cfg.masks,
+                 "belt_speed": getattr(cfg, "belt_speed", None),
+                 "feed_rate": getattr(cfg, "feed_rate", None),
+                 "versions": stack_versions()}  # fmt: skip
     for p in bench.placements:
         mine = [r for r in rows if r["placement"] == p]
         out[p] = {k: mean_ci95([r[k] for r in mine]) for k in MEASURES}

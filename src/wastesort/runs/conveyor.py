@@ -43,7 +43,7 @@ from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
 from .ledger import WATCH_S, EventLog, Ledger
-from .report import RunResult, cycle_times, summarize, time_budget
+from .report import RunResult, bins_of, cycle_times, summarize, time_budget
 from .schedule import SCHEDULES, choose
 
 PLACEMENTS = ("toss", "place")
@@ -444,27 +444,28 @@ class ConveyorRun:
         self.ledger.watch()
         self.eyes.close()
         self.log.close()
-        summary = summarize(self.cfg, self.ledger, self.stats, self.d.time - self.t0, wall_s,
-                            self.speed, self.st.drive.servo.demand)  # fmt: skip
+        cfg = self.cfg
+        settings = {
+            "placement": cfg.placement,
+            "seed": cfg.seed,
+            "masks": cfg.masks,
+            "classifier": cfg.classifier,
+            "picker": cfg.picker,
+            "schedule": cfg.schedule,
+            "belt_speed": cfg.belt_speed,
+            "belt_speed_estimate": round(self.speed, 4),
+        }
+        # Ground truth: the belt ran below 80 % of its command this long (should be 0).
+        belt = {"belt_slow_seconds": round(self.ledger.belt_slow_s, 2)}
+        sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
+        summary = summarize("conveyor", settings, self.ledger, self.stats, sim_s, wall_s, demand,
+                            belt)  # fmt: skip
         summary |= cycle_times(self.log.events)
         summary["pad_on_item_at_close"] = sum(
             e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
         )
         summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time))
-        m, d = self.st.scene.model, self.d
-        bins = []
-        for b in self.ledger.sorting_bins:
-            body = m.body(b.body).id
-            R = d.xmat[body].reshape(3, 3)
-            yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-            bins.append(
-                {
-                    "name": b.name,
-                    "p_W": d.xpos[body].round(4).tolist(),
-                    "size": list(b.size),
-                    "yaw": yaw,
-                }
-            )
+        bins = bins_of(self.st, self.ledger)
         return RunResult(summary, self.log.events, self.ledger.rows(), bins)
 
 

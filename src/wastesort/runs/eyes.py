@@ -1,13 +1,14 @@
-"""The conveyor's eyes: one overhead RGB-D frame per look, through the masks (the detector's or
-the simulator's), the material classifier and back-projection onto the calibrated belt plane,
-into tracks; with, for the run's books only, which simulated item each track shows."""
+"""A station's eyes: one RGB-D frame from each of its sensing cameras per look (the conveyor's
+overhead one, the pedestals' top, side and left), through the masks (the detector's or the
+simulator's), the material classifier and back-projection onto the calibrated support, fused
+into objects and tracks; with, for the run's books only, which simulated item each shows."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
-from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, majority_item
+from wastesort.perceive.classify import DetectorClassifier, OracleClassifier, observed_item
 from wastesort.perceive.detector import Detector
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, perceive
@@ -28,15 +29,22 @@ class Seen:
 
 
 class Eyes:
-    """The overhead camera and the perception step on its frames."""
+    """The sensing cameras and the perception step on their frames."""
 
     def __init__(
-        self, st, masks: str, classifier: str, model: Path | None, vlm: VlmSettings | None = None
+        self,
+        st,
+        masks: str,
+        classifier: str,
+        model: Path | None,
+        vlm: VlmSettings | None = None,
+        cameras: tuple[str, ...] = ("overhead",),
+        station: str = "conveyor",
     ):
         sc = st.scene
         cam = st.layout.camera
         self.st = st
-        self.camera = RGBDCamera(sc.model, "overhead", cam.width, cam.height)
+        self.cameras = [RGBDCamera(sc.model, name, cam.width, cam.height) for name in cameras]
         kinds = [it.kind for it in sc.items]
         self.masks = GroundTruthMasks(kinds) if masks == "truth" else Detector(model)
         if classifier == "oracle":
@@ -45,21 +53,23 @@ class Eyes:
             self.classifier = VlmClassifier(vlm or VlmSettings())
         else:
             self.classifier = DetectorClassifier()
-        self.settings = PerceptionSettings(support=support_plane(st, "conveyor"))
+        self.settings = PerceptionSettings(support=support_plane(st, station))
         self.looks = 0
-        self.p_W_eye = None  # where the camera stood at the last look
+        self.p_W_eye = None  # where the camera stood at the last look, with a single camera
 
     def look(self) -> Seen:
         sc = self.st.scene
-        frame = self.camera.capture(sc.data, sc.geom_item)
-        self.p_W_eye = frame.X_WC[:3, 3].copy()
-        seen = perceive([frame], self.masks, self.classifier, self.settings, seed=self.looks)
+        frames = [c.capture(sc.data, sc.geom_item) for c in self.cameras]
+        if len(frames) == 1:
+            self.p_W_eye = frames[0].X_WC[:3, 3].copy()
+        seen = perceive(frames, self.masks, self.classifier, self.settings, seed=self.looks)
         self.looks += 1
         tracks, items = [], []
         for o in seen.objects:
             tracks.append(Track(o.p_WO, float(sc.data.time), o.bin.value))
-            items.append(majority_item(frame.seg, o.views[0].mask))
+            items.append(observed_item(o.views[0], frames))
         return Seen(tracks, seen.objects, items, float(sc.data.time))
 
     def close(self) -> None:
-        self.camera.close()
+        for c in self.cameras:
+            c.close()

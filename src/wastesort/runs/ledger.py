@@ -1,8 +1,10 @@
-"""The run's accounting: every item the belt brings (a *lot*: the feeder recycles its pool, so
-one body comes round many times), what the robot did with it, and where it came to rest.
+"""The run's accounting: every item the station brings (a *lot*: a feeder may recycle its pool,
+so one body comes round many times), what the robot did with it, and where it came to rest.
 
 It reads the simulator's ground truth (which body is which item, where it rests) and nothing
-of it reaches the robot's decisions. Fates, final for a lot:
+of it reaches the robot's decisions. How items arrive, leave and count as still in play is the
+station's own part, a *flow* (`ConveyorFlow`, `PedestalFlow`); the rest is shared. Fates, final
+for a lot:
 - `sorted`: released by the arm and at rest in the bin of its true material;
 - `wrong_bin`: at rest in another sorting bin (a wrong label, or a toss that went astray);
 - `missed`: released and at rest in no sorting bin (floor, rim, back on the belt);
@@ -10,9 +12,10 @@ of it reaches the robot's decisions. Fates, final for a lot:
 - `passed`: carried off the belt's end into the catch bin, never released by the arm;
 - `residual`: the same, for an item the station has no sorting bin for (glass, say): the end of
   the line is where it belongs;
-- `off_belt`: pushed or rolled off the belt's side without a grasp (an arm that misses can knock
-  an item off).
-Lots at rest off the belt go back to the feeder's pool, so a long run does not run dry.
+- `off_belt`, `off_pedestal`: pushed or rolled off its support without a grasp (an arm that
+  misses can knock an item off).
+On the conveyor, lots at rest off the belt go back to the feeder's pool, so a long run does not
+run dry.
 """
 
 from __future__ import annotations
@@ -21,7 +24,10 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual", "off_belt")
+import numpy as np
+
+FATES = ("sorted", "wrong_bin", "missed", "dropped", "passed", "residual", "off_belt",
+         "off_pedestal")  # fmt: skip
 REST_SPEED = 0.03  # m/s: slower than this, an item has come to rest
 WATCH_S = 0.05  # how often the run calls `Ledger.watch`, in simulated seconds
 FLIGHT_MOST_S = 6.0  # an item released this long ago and still not at rest in a bin: missed
@@ -68,32 +74,114 @@ class EventLog:
             self._file.close()
 
 
+class ConveyorFlow:
+    """The conveyor's part of the books: the feeder's drops arrive, the catch bin's catches
+    leave, an item is in play on the belt, and a lot with a fate goes back to the pool."""
+
+    off_support = "off_belt"
+
+    def __init__(self, station):
+        self.st = station
+        self._fed = self._passed = 0
+        self.belt_slow_s = 0.0  # sim time the belt ran below 80 % of its command: a jam
+
+    def arrivals(self) -> list[tuple[float, int]]:
+        new = self.st.fed[self._fed :]
+        self._fed = len(self.st.fed)
+        return new
+
+    def departures(self) -> list[tuple[float, int]]:
+        new = self.st.passed[self._passed :]
+        self._passed = len(self.st.passed)
+        return new
+
+    def tick(self, d) -> None:
+        if float(d.joint(self.st.belt.joint).qvel[0]) < 0.8 * self.st.layout.belt_speed:
+            self.belt_slow_s += WATCH_S
+
+    def fallen(self, p: np.ndarray) -> bool:
+        return bool(p[2] < self.st.belt.top_z - 0.15)
+
+    def past_the_end(self, p: np.ndarray) -> bool:
+        return bool(p[0] > self.st.belt.length / 2)
+
+    def in_play(self, p: np.ndarray) -> bool:
+        belt = self.st.belt
+        return bool(p[2] > belt.top_z - 0.02 and abs(p[1] - belt.y_center) < belt.width / 2)
+
+    def recycle(self, item: int) -> None:
+        self.st.park(item)
+
+
+class PedestalFlow:
+    """The pedestals' part: the items standing on the pedestals when the run starts arrive, none
+    leaves by itself, and an item is in play while it stands on a pedestal top."""
+
+    off_support = "off_pedestal"
+    belt_slow_s = 0.0
+
+    def __init__(self, station):
+        self.st = station
+        t = float(station.scene.data.time)
+        self._new = [(t, it.id) for it in station.scene.items
+                     if self.in_play(station.scene.p_W(it.id))]  # fmt: skip
+
+    def arrivals(self) -> list[tuple[float, int]]:
+        new, self._new = self._new, []
+        return new
+
+    def departures(self) -> list[tuple[float, int]]:
+        return []
+
+    def tick(self, d) -> None:
+        pass
+
+    def fallen(self, p: np.ndarray) -> bool:
+        return bool(p[2] < self.st.pedestal_tops_W[0, 2] - 0.15)
+
+    def past_the_end(self, p: np.ndarray) -> bool:
+        return False
+
+    def in_play(self, p: np.ndarray) -> bool:
+        half = np.asarray(self.st.layout.pedestal_size[:2]) / 2
+        return any(
+            bool(np.all(np.abs(p[:2] - top[:2]) <= half) and p[2] > top[2] - 0.02)
+            for top in self.st.pedestal_tops_W
+        )
+
+    def recycle(self, item: int) -> None:
+        pass
+
+
 class Ledger:
-    def __init__(self, station, log: EventLog):
+    def __init__(self, station, log: EventLog, flow=None):
         self.st, self.log = station, log
+        self.flow = ConveyorFlow(station) if flow is None else flow
         self.lots: list[Lot] = []
         self.current: dict[int, Lot] = {}  # item id → its lot now in play
         self.loose: list[Lot] = []  # released or dropped, not yet at rest
-        self._fed = self._passed = self._sweeps = 0
-        self.belt_slow_s = 0.0  # sim time the belt ran below 80 % of its command: a jam
-        self.sorting_bins = [b for b in station.scene.bins if b is not station.catch_bin]
+        self._sweeps = 0
+        catch = getattr(station, "catch_bin", None)
+        self.sorting_bins = [b for b in station.scene.bins if b is not catch]
         self.bin_names = {b.bin.value for b in self.sorting_bins}
         self.sync()
 
+    @property
+    def belt_slow_s(self) -> float:
+        return self.flow.belt_slow_s
+
     def sync(self) -> None:
-        """Take in the feeder's drops and the catch bin's catches since the last call."""
-        st, sc = self.st, self.st.scene
-        for t, item in st.fed[self._fed :]:
+        """Take in the station's arrivals and departures since the last call."""
+        sc = self.st.scene
+        for t, item in self.flow.arrivals():
             it = sc.items[item]
             lot = Lot(len(self.lots), item, it.kind, it.bin.value, t)
             self.lots.append(lot)
             self.current[item] = lot
-        self._fed = len(st.fed)
-        for t, item in st.passed[self._passed :]:
+        for t, item in self.flow.departures():
             lot = self.current.get(item)
             if lot is not None and lot.fate is None:
                 self._final(lot, self._end_fate(lot), t)
-        self._passed = len(st.passed)
 
     def _end_fate(self, lot: Lot) -> str:
         """The fate of a lot that reached the end of the line."""
@@ -120,20 +208,18 @@ class Ledger:
 
     def watch(self) -> None:
         """Settle the fates of loose items that have come to rest (call every WATCH_S)."""
-        sc, st = self.st.scene, self.st
+        sc, flow = self.st.scene, self.flow
         m, d = sc.model, sc.data
         self._sweeps += 1
-        v_belt = float(d.joint(st.belt.joint).qvel[0])
-        if v_belt < 0.8 * st.layout.belt_speed:
-            self.belt_slow_s += WATCH_S
-        if self._sweeps % 20 == 0:  # once a second: the floor beside the belt
+        flow.tick(d)
+        if self._sweeps % 20 == 0:  # once a second: the floor beside the support
             for lot in list(self.current.values()):
                 if lot.fate is None and lot not in self.loose:
                     p = sc.p_W(lot.item)
-                    if p[2] < st.belt.top_z - 0.15 and sc.item_speed(lot.item) < REST_SPEED:
+                    if flow.fallen(p) and sc.item_speed(lot.item) < REST_SPEED:
                         self._final(
                             lot,
-                            self._end_fate(lot) if p[0] > st.belt.length / 2 else "off_belt",
+                            self._end_fate(lot) if flow.past_the_end(p) else flow.off_support,
                             d.time,
                         )
         for lot in list(self.loose):
@@ -143,11 +229,9 @@ class Ledger:
             p = sc.p_W(lot.item)
             resting = sc.item_speed(lot.item) < REST_SPEED
             site = next((b for b in self.sorting_bins if b.contains(m, d, p)), None)
-            on_belt = (
-                p[2] > st.belt.top_z - 0.02 and abs(p[1] - st.belt.y_center) < st.belt.width / 2
-            )
-            if lot.t_release is None:  # dropped: back in play if it fell on the belt
-                if on_belt and resting:
+            in_play = flow.in_play(p)
+            if lot.t_release is None:  # dropped: back in play if it fell on the support
+                if in_play and resting:
                     self.loose.remove(lot)
                 elif resting:
                     self._final(lot, "dropped", d.time)
@@ -155,7 +239,7 @@ class Ledger:
             if site is not None and resting:
                 lot.landed_in = site.name
                 self._final(lot, "sorted" if site.bin.value == lot.bin else "wrong_bin", d.time)
-            elif resting and not on_belt or d.time - lot.t_release > FLIGHT_MOST_S:
+            elif resting and not in_play or d.time - lot.t_release > FLIGHT_MOST_S:
                 self._final(lot, "missed", d.time)
 
     def _final(self, lot: Lot, fate: str, t: float) -> None:
@@ -167,7 +251,7 @@ class Ledger:
         if lot in self.loose:
             self.loose.remove(lot)
         if fate not in ("passed", "residual"):  # back to the pool (the catch bin parks its own)
-            self.st.park(lot.item)
+            self.flow.recycle(lot.item)
             self.current.pop(lot.item, None)
 
     def settled(self) -> int:

@@ -1,5 +1,6 @@
-"""What a run reports: its summary (the issue's keys, rates per simulated hour), the median
-pick and release times from its event log, and the files `--out` writes."""
+"""What a run reports, whichever station it ran on: its summary (rates per simulated hour), the
+median pick and release times and the time budget from its event log, the sorting bins for the
+landing plot, and the files `--out` writes."""
 
 from __future__ import annotations
 
@@ -58,38 +59,41 @@ STATE_OF_EVENT = {
 }
 
 
-def time_budget(events: list[dict], t0: float, t_end: float) -> dict[str, float]:
-    """Simulated seconds spent in each state, from the event log; they add up to the run's
-    length. Before the first event the run measures the belt's speed; after the last one it
-    lets what is in the air come down."""
+def time_budget(
+    events: list[dict],
+    t0: float,
+    t_end: float,
+    states: dict[str, str] = STATE_OF_EVENT,
+    first_state: str = "measure_belt",
+) -> dict[str, float]:
+    """Simulated seconds spent in each state (`states`: the event that enters it), from the
+    event log; they add up to the run's length. Before the first event the run is in
+    `first_state` (the conveyor measures its belt's speed); after the last one it lets what is
+    in the air come down."""
     # An item's fate (the ledger's, with where it landed) may share a name with the robot's
     # event ("dropped") and is logged when the item comes to rest, not when the state changes.
-    marks = sorted((e["t"], STATE_OF_EVENT[e["event"]]) for e in events
-                   if e["event"] in STATE_OF_EVENT and "landed_in" not in e)  # fmt: skip
+    marks = sorted((e["t"], states[e["event"]]) for e in events
+                   if e["event"] in states and "landed_in" not in e)  # fmt: skip
     if not marks:
-        return {"measure_belt": round(t_end - t0, 3)}
-    budget = {"measure_belt": marks[0][0] - t0}
+        return {first_state: round(t_end - t0, 3)}
+    budget = {first_state: marks[0][0] - t0}
     for (t, state), (t_next, _) in zip(marks, marks[1:] + [(t_end, None)]):
         budget[state] = budget.get(state, 0.0) + t_next - t
     return {k: round(v, 3) for k, v in budget.items()}
 
 
-def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
-             speed: float, demand) -> dict:  # fmt: skip
+def summarize(station: str, settings: dict, ledger: Ledger, stats: dict, sim_s: float,
+              wall_s: float, demand, extras: dict | None = None) -> dict:  # fmt: skip
+    """The summary every run gives: `station`, then the run's `settings` (its configuration as
+    it reports it), the books' counts and rates, then `extras` (the station's own), then the
+    arm's torque."""
     c = ledger.counts()
     released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
     in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
     landed = c["sorted"] + c["wrong_bin"] + c["missed"]
     return {
-        "station": "conveyor",
-        "placement": cfg.placement,
-        "seed": cfg.seed,
-        "masks": cfg.masks,
-        "classifier": cfg.classifier,
-        "picker": cfg.picker,
-        "schedule": cfg.schedule,
-        "belt_speed": cfg.belt_speed,
-        "belt_speed_estimate": round(speed, 4),
+        "station": station,
+        **settings,
         "sim_seconds": round(sim_s, 2),
         "wall_seconds": round(wall_s, 2),
         "items_fed": len(ledger.lots),
@@ -110,12 +114,25 @@ def summarize(cfg, ledger: Ledger, stats: dict, sim_s: float, wall_s: float,
         "sort_accuracy": fraction(c["sorted"], landed),
         "purity_by_bin": ledger.purity_by_bin(),
         "idle_seconds": round(stats["idle_s"], 2),
-        "belt_slow_seconds": round(ledger.belt_slow_s, 2),  # ground truth: should be 0
+        **(extras or {}),
         # The arm's torque: the servo's peak |τ| / τ_max per joint, and the seconds it was
-        # clipped at τ_max (0 when every plan stayed within the UR5e's joint torques).
+        # clipped at τ_max (0 when every plan stayed within the arm's joint torques).
         "torque_peak_ratio": [round(float(x), 3) for x in demand.peak_ratio],
         "torque_clipped_seconds": round(demand.clipped_s, 3),
     }
+
+
+def bins_of(station, ledger: Ledger) -> list[dict]:
+    """The sorting bins as they stand: name, centre, size and yaw, for the landing plot."""
+    m, d = station.scene.model, station.scene.data
+    bins = []
+    for b in ledger.sorting_bins:
+        body = m.body(b.body).id
+        R = d.xmat[body].reshape(3, 3)
+        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+        bins.append({"name": b.name, "p_W": d.xpos[body].round(4).tolist(), "size": list(b.size),
+                     "yaw": yaw})  # fmt: skip
+    return bins
 
 
 def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:

@@ -82,6 +82,8 @@ def same_branch(drive, q: np.ndarray, q_ref) -> bool:
     elbow-down branch, which sweeps the upper arm through the belt; or, for items near the base,
     fold the arm with its elbow out over the belt at the items' height and the wrist 0.4 m above
     it (poses that reach down to the belt keep the two within 0.1 m of a level)."""
+    if drive.unit.robot != "ur5e":  # the rule is the UR5e's branches; others keep IK's seed
+        return True
     q_ref = np.asarray(q_ref, float)
     if not np.all(np.sign(q[1:3]) == np.sign(q_ref[1:3])):
         return False

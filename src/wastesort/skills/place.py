@@ -30,9 +30,11 @@ class PlaceOutcome:
 def ready_facing(station, p_W) -> np.ndarray:
     """The arm's ready pose turned on its base to face p_W."""
     q_ready = np.asarray(station.layout.arm_ready, float)
-    p_ready = station.drive.ik.fk(q_ready)[:3, 3]
+    base = station.drive.p_W_base[:2]
+    p_ready = station.drive.ik.fk(q_ready)[:2, 3] - base
+    p_to = np.asarray(p_W, float)[:2] - base
     turned = q_ready.copy()
-    turned[0] += np.arctan2(p_W[1], p_W[0]) - np.arctan2(p_ready[1], p_ready[0])
+    turned[0] += np.arctan2(p_to[1], p_to[0]) - np.arctan2(p_ready[1], p_ready[0])
     return turned
 
 
@@ -42,11 +44,10 @@ def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
     least), as far out as IK reaches."""
     drive = station.drive
     p_c = np.asarray(target.p_W, float)
-    out = p_c[:2] / np.linalg.norm(p_c[:2])
+    out = (p_c[:2] - drive.p_W_base[:2]) / np.linalg.norm(p_c[:2] - drive.p_W_base[:2])
     X_now = drive.ik.fk(q0)
-    headings = toss_rotations(
-        np.array([out[0], out[1], 0.0]), base_turned(X_now[:3, :3], X_now[:3, 3], p_c), (0, 1, 0)
-    )
+    R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], p_c, drive.p_W_base)
+    headings = toss_rotations(np.array([out[0], out[1], 0.0]), R_ref, (0, 1, 0))
     # IK seeded from the ready pose turned on its base to face the bin finds what a seed on the
     # belt's side misses.
     turned = ready_facing(station, p_c)

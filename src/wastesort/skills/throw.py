@@ -148,10 +148,13 @@ def can_follow(
     return not isinstance(swing, str)
 
 
-def base_turned(R_W: np.ndarray, p_from_W, p_to_W) -> np.ndarray:
-    """R_W carried about the vertical by the base's turn from p_from_W's bearing to p_to_W's: the
-    heading a tool pointing down keeps in the base's frame when the wrist's last joint holds."""
-    turn = np.arctan2(p_to_W[1], p_to_W[0]) - np.arctan2(p_from_W[1], p_from_W[0])
+def base_turned(R_W: np.ndarray, p_from_W, p_to_W, p_W_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """R_W carried about the vertical by the base's turn from p_from_W's bearing to p_to_W's (both
+    from the base at p_W_base): the heading a tool pointing down keeps in the base's frame when
+    the wrist's last joint holds."""
+    a = np.asarray(p_from_W, float)[:2] - np.asarray(p_W_base, float)[:2]
+    b = np.asarray(p_to_W, float)[:2] - np.asarray(p_W_base, float)[:2]
+    turn = np.arctan2(b[1], b[0]) - np.arctan2(a[1], a[0])
     c, s = np.cos(turn), np.sin(turn)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_W
 

@@ -7,7 +7,8 @@ DrakeSort used a Schunk WSG 50; Menagerie has none, so the iiwa carries a Roboti
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -30,6 +31,7 @@ class PedestalsStation:
     drive: ArmDrive
     rng: np.random.Generator
     pedestal_tops_W: np.ndarray  # (n, 3) centre of each pedestal's top face
+    watchers: list[Callable[[], None]] = field(default_factory=list)  # called after every step
 
     @classmethod
     def build(cls, layout: PedestalsLayout, seed: int) -> PedestalsStation:
@@ -89,6 +91,8 @@ class PedestalsStation:
     def step(self) -> None:
         self.drive.step(self.scene.data)
         mujoco.mj_step(self.scene.model, self.scene.data)
+        for watch in self.watchers:
+            watch()
 
     def run(self, seconds: float) -> None:
         run_for(self, seconds)

@@ -4,7 +4,7 @@ and the arm put at its home pose. Domain randomisation of looks and camera mount
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -103,6 +103,8 @@ class ArmDrive:
     ik: ArmIK
     pose_limits: PoseLimits | None = None  # where a joint's acceleration follows the pose
     enabled: bool = True  # off while another controller (the whole-body one) writes the torques
+    # Where the arm is mounted, as built (a mobile base moves it: there, the base's state says).
+    p_W_base: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def limits_for(self, q_start, q_goal) -> JointLimits:
         """The limits to plan a move from q_start to q_goal under."""
@@ -137,7 +139,8 @@ def drive_arm(
     if budget is not None:  # the arm-only model: the station's free items are not the arm's
         pose_limits = PoseLimits(ik_model, ArmState(ik_model, ik_unit), limits, budget)
     ik = ArmIK(ik_model, ik_unit, limits)
-    return ArmDrive(unit, state, servo, gripper, ik, pose_limits)
+    return ArmDrive(unit, state, servo, gripper, ik, pose_limits,
+                    p_W_base=np.asarray(mount_pos, float))  # fmt: skip
 
 
 def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

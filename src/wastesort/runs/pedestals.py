@@ -1,0 +1,271 @@
+"""DrakeSort's station sorting, closed-loop: every item on the pedestals in one simulation.
+
+The state machine, each state logged as an event:
+  look (top, side, left) → fuse by spatial voting → label → choose the nearest object with a
+  grasp → pick (pre-grasp, approach, close, lift) → place into the collection bin → back to
+  the ready pose → look again …
+Perception is the three sensing cameras through the masks (the detector's or the simulator's),
+the material classifier and back-projection onto the calibrated pedestal tops, fused into
+objects. The grasp is planned on the fused multi-view cloud (antipodal by default, as DrakeSort).
+The robot decides from its cameras and its gripper's reading only; the books follow the
+simulator's truth beside it. A grasp that holds nothing is tried once more on a new look, then
+the item is left; the run ends when a look finds nothing it can grasp, or at `minutes` or
+`items`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from wastesort import stations
+from wastesort.errors import ConfigError
+from wastesort.grasp.candidate import GraspConstraints
+from wastesort.grasp.hand import robotiq_2f85
+from wastesort.grasp.planners import plan
+from wastesort.motion.trajectory import plan_joint_move
+from wastesort.perceive.pipeline import by_nearness
+from wastesort.perceive.vlm import VlmSettings
+from wastesort.skills.pick import follow, pick
+from wastesort.skills.place import place
+from wastesort.skills.throw import bin_target
+from wastesort.world.config_file import station_layout
+
+from .eyes import Eyes
+from .ledger import WATCH_S, EventLog, Ledger, PedestalFlow, fraction
+from .report import RunResult, bins_of, cycle_times, summarize, time_budget
+
+PLACEMENTS = ("place",)
+CLASSIFIERS = ("detector", "vlm", "oracle")
+PICKERS = ("antipodal", "gpd", "center")
+SENSING_CAMERAS = ("top", "side", "left")
+SAME_ITEM_M = 0.05  # a new look's object this close to a missed one is that item again
+READY_WITHIN_S = 3.0  # after a release the arm is back at ready within this, or it is unstable
+# Each state by the event that enters it (the time budget charges the time to the next one).
+STATE_OF_EVENT = {
+    "look": "look",  # the three views, the fusion, the labels, the choice of grasp
+    "reach": "to_item",  # pre-grasp, approach, close, lift
+    "grasped": "to_release",  # over the bin, or the throw
+    "released": "to_ready",
+    "dropped": "to_ready",
+    "grasp_failed": "to_ready",
+    "ready": "look",
+}
+
+
+@dataclass(frozen=True)
+class PedestalsRunConfig:
+    placement: str = "place"
+    minutes: float = 2.0  # simulated; the run also stops at `items`, or when nothing is left
+    items: int | None = None  # stop once this many lots have a fate
+    classifier: str = "detector"
+    masks: str = "model"
+    picker: str = "antipodal"  # DrakeSort's
+    seed: int = 0
+    grip_n: float = 20.0  # the grasp bench's: holds the heaviest item on the lift, twice over
+    max_tries: int = 2  # grasps per item before it is left where it is
+    lift_m: float = 0.10
+    speed_fraction: float = 1.0  # of the iiwa 14's datasheet joint limits
+    latency_s: float = 0.15  # simulated time from a look to acting on it (one perception step)
+    vlm: VlmSettings = field(default_factory=VlmSettings)
+    layout_file: str | None = None  # TOML or YAML of pedestal layout fields, as `render` takes
+
+    def layout(self):
+        path = None if self.layout_file is None else Path(self.layout_file)
+        return station_layout("pedestals", path)
+
+    def validate(self) -> None:
+        for name, value, known in (
+            ("placement", self.placement, PLACEMENTS),
+            ("classifier", self.classifier, CLASSIFIERS),
+            ("masks", self.masks, ("model", "truth")),
+            ("picker", self.picker, PICKERS),
+        ):
+            if value not in known:
+                raise ConfigError(name, f"unknown {value!r}; known: {', '.join(known)}")
+        if not self.minutes > 0:
+            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
+        if self.items is not None and self.items < 1:
+            raise ConfigError("items", f"must be >= 1, got {self.items}")
+        if not self.grip_n > 0:
+            raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
+        if not 0 < self.speed_fraction <= 1:
+            raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
+        self.layout()
+
+
+class PedestalsRun:
+    """One episode's state: the station, what the robot remembers (its misses), the books."""
+
+    def __init__(self, cfg: PedestalsRunConfig, model: Path | None, out_dir: Path | None,
+                 progress=None):  # fmt: skip
+        cfg.validate()
+        self.cfg = cfg
+        self.st = st = stations.build("pedestals", cfg.layout(), cfg.seed)
+        self.d = st.scene.data
+        self.t0 = float(self.d.time)
+        self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
+        self.ledger = Ledger(st, self.log, PedestalFlow(st))
+        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, SENSING_CAMERAS,
+                         "pedestals")  # fmt: skip
+        self.hand = robotiq_2f85()
+        collect = next(b for b in st.scene.bins if b.name == "bin_collect")
+        self.collect, self.collect_target = collect, bin_target(st, collect)
+        self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
+                      "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
+        self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it
+        self._steps = 0
+        self._steps_per_watch = round(WATCH_S / st.scene.model.opt.timestep)
+        self._progress = progress
+        st.watchers.append(self._watch)
+
+    def _watch(self) -> None:
+        self._steps += 1
+        if self._steps % self._steps_per_watch == 0:
+            self.ledger.watch()
+            if self._progress:
+                self._progress(WATCH_S)
+
+    def _tries(self, p_W: np.ndarray) -> int:
+        return sum(np.linalg.norm((m - p_W)[:2]) < SAME_ITEM_M for m in self.misses)
+
+    def choose(self, seen):
+        """The nearest object in full view that has not been tried too often and has a grasp,
+        with that grasp; None if no object has one."""
+        p_hand = self.st.drive.state.X_WG(self.d)[:3, 3]
+        for k, target in enumerate(by_nearness(seen.objects, p_hand)):
+            if self._tries(target.p_WO) >= self.cfg.max_tries:
+                continue
+            others = [o.p_W for o in seen.objects if o is not target.object]
+            cons = GraspConstraints(support=self.eyes.settings.support,
+                                    obstacles_W=np.vstack(others) if others else None)  # fmt: skip
+            rng = np.random.default_rng([self.cfg.seed, k])
+            got = plan(self.cfg.picker, target.object.p_W, self.hand, cons,
+                       target.sample_points_W, rng=rng)  # fmt: skip
+            if got.best is not None:
+                return target, got.best
+            self.log.add(self.d.time, "no_grasp", reason=got.reason)
+        return None
+
+    def step(self) -> bool:
+        """Look, pick the chosen object and put it away, return to ready. False when the look
+        finds nothing the arm can grasp."""
+        seen = self.eyes.look()
+        self.st.run(self.cfg.latency_s)
+        for item in seen.items:
+            if item >= 0:
+                self.ledger.seen(item)
+        self.log.add(self.d.time, "look", objects=len(seen.objects))
+        chosen = self.choose(seen)
+        if chosen is None:
+            return False
+        target, grasp = chosen
+        k = next(i for i, o in enumerate(seen.objects) if o is target.object)
+        item = seen.items[k]
+        lot = self.ledger.lot_of(item) if item >= 0 else None
+        self.stats["grasps_attempted"] += 1
+        if lot is not None:
+            lot.grasps += 1
+        self.log.add(self.d.time, "reach", lot=_lot_no(lot), label=target.bin.value)
+        out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.2)
+        if not out.holds:
+            self.log.add(self.d.time, "grasp_failed", lot=_lot_no(lot),
+                         reason=out.reason or "nothing held")  # fmt: skip
+            self.st.drive.gripper.open(self.d)
+            self.misses.append(target.p_WO)
+            self.back_to_ready()
+            return True
+        self.stats["grasps_succeeded"] += 1
+        body = self.st.drive.gripper.held_body(self.d)  # the books' only
+        bodies = list(self.st.scene.item_body)
+        held_item = bodies.index(body) if body in bodies else -1
+        if held_item != item:
+            item = held_item
+            lot = self.ledger.lot_of(item) if item >= 0 else None
+        self.log.add(self.d.time, "grasped", lot=_lot_no(lot), label=target.object.kind,
+                     bin=target.bin.value)  # fmt: skip
+        res = place(self.st, None if item < 0 else bodies[item], self.collect_target,
+                    above_m=0.12, speed_fraction=self.cfg.speed_fraction)  # fmt: skip
+        if not res.placed or not res.held_at_open:
+            self.log.add(self.d.time, "dropped", lot=_lot_no(lot),
+                         reason=res.reason or "slipped before the release")  # fmt: skip
+            self.st.drive.gripper.open(self.d)
+            self.stats["dropped"] += 1
+            if lot is not None:
+                self.ledger.dropped(lot)
+        else:
+            self.stats["released"] += 1
+            self.log.add(self.d.time, "released", lot=_lot_no(lot), target=self.collect.name)
+            if lot is not None:
+                self.ledger.released(lot, self.collect.name, target.bin.value)
+        self.back_to_ready(after_release=True)
+        return True
+
+    def back_to_ready(self, after_release: bool = False) -> None:
+        """To the ready pose, out of the cameras' view. After a release, an arm that cannot get
+        there within READY_WITHIN_S, or meets a torque limit on the way, counts as unstable."""
+        drive, d = self.st.drive, self.d
+        t0, clipped0 = d.time, drive.servo.demand.clipped_s
+        q, q_ready = drive.state.q(d), np.asarray(self.st.layout.arm_ready, float)
+        move = plan_joint_move(q, q_ready, drive.limits_for(q, q_ready), self.cfg.speed_fraction)
+        if move.ok:
+            follow(self.st, move, settle_s=0.1)
+        at_ready = bool(np.abs(drive.state.q(d) - q_ready).max() < 0.02)
+        clipped = drive.servo.demand.clipped_s > clipped0
+        if after_release and (not at_ready or clipped or d.time - t0 > READY_WITHIN_S):
+            self.stats["unstable_after_release"] += 1
+        self.log.add(d.time, "ready", reached=at_ready, seconds=round(d.time - t0, 3))
+
+    def finish(self, wall_s: float) -> RunResult:
+        """Let what is in the air come down, then close the books."""
+        t_stop = self.d.time
+        while self.ledger.loose and self.d.time < t_stop + 3.0:
+            self.st.run(0.1)
+        self.ledger.watch()
+        self.eyes.close()
+        self.log.close()
+        cfg, lots = self.cfg, self.ledger.lots
+        settings = {"placement": cfg.placement, "throw": None, "classifier": cfg.classifier,
+                    "picker": cfg.picker, "masks": cfg.masks, "seed": cfg.seed}  # fmt: skip
+        held = self.stats["grasps_succeeded"]
+        released = [lot for lot in lots if lot.t_release is not None and lot.fate]
+        in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target
+                        for lot in released)  # fmt: skip
+        extras = {
+            "items_total": len(lots),
+            "items_attempted": sum(lot.grasps > 0 for lot in lots),
+            # S1 and S2 as DrakeSort counts them: held until the release, then in the target.
+            "s1_retention": fraction(self.stats["released"], held),
+            "s2_in_target": fraction(in_target, len(released)),
+            "landing_error_m_median": None,  # placed, not thrown
+            "unstable_after_release": self.stats["unstable_after_release"],
+        }
+        sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
+        summary = summarize("pedestals", settings, self.ledger, self.stats, sim_s, wall_s,
+                            demand, extras)  # fmt: skip
+        summary |= cycle_times(self.log.events)
+        summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time),
+                                               STATE_OF_EVENT, "look")  # fmt: skip
+        bins = bins_of(self.st, self.ledger)
+        return RunResult(summary, self.log.events, self.ledger.rows(), bins)
+
+
+def _lot_no(lot) -> int | None:
+    return None if lot is None else lot.lot
+
+
+def run(cfg: PedestalsRunConfig, model: Path | None = None, out_dir: Path | None = None,
+        progress=None, video=None) -> RunResult:  # fmt: skip
+    """One episode; `video` (a `Video`) records it; `progress(seconds)` as simulated time goes."""
+    wall0 = time.perf_counter()
+    r = PedestalsRun(cfg, model, out_dir, progress)
+    if video is not None:
+        r.st.watchers.append(lambda: video.step(r.st))
+    end = r.t0 + 60.0 * cfg.minutes
+    while r.d.time < end and (cfg.items is None or r.ledger.settled() < cfg.items):
+        if not r.step():
+            break
+    return r.finish(time.perf_counter() - wall0)

@@ -1,0 +1,76 @@
+"""The pedestals station sorting closed-loop: three views fused, antipodal grasps on the fused
+cloud, picks with the iiwa 14, places into the collection bin, back to ready; and a robot whose
+decisions come from its sensors alone."""
+
+import subprocess
+import sys
+
+import pytest
+
+from wastesort.runs.pedestals import PedestalsRunConfig, run
+
+SEED = 1  # three items, two of which the antipodal sampler finds pairs on
+
+
+@pytest.fixture(scope="module")
+def place_run():
+    return run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5))
+
+
+def _decisions(result) -> list[tuple]:
+    """What the robot did and when: its looks, reaches, grasps and returns, not the books."""
+    acts = ("look", "reach", "grasped", "grasp_failed", "ready", "no_grasp")
+    return [(e["event"], e["t"]) for e in result.events if e["event"] in acts]
+
+
+def test_the_pedestals_run_picks_items_and_puts_each_in_the_bin_it_aims_at(place_run):
+    s = place_run.summary
+    assert s["station"] == "pedestals" and s["placement"] == "place" and s["throw"] is None
+    assert s["items_total"] == 3 and s["released"] >= 2
+    assert s["grasps_succeeded"] == s["released"] + s["dropped"]
+    # Every released item rests in the collection bin, where it was placed.
+    assert s["landed_in_target"] == s["released"] and s["s2_in_target"] == 1.0
+    assert s["purity_by_bin"]["bin_collect"] is not None
+    assert s["unstable_after_release"] == 0 and s["torque_clipped_seconds"] == 0.0
+    readies = [e for e in place_run.events if e["event"] == "ready"]
+    assert readies and all(e["reached"] and e["seconds"] < 3.0 for e in readies)
+    keys = ("items_attempted", "s1_retention", "landing_error_m_median", "sorted_per_hour",
+            "time_budget_s", "wall_seconds", "sim_seconds", "picker", "classifier")  # fmt: skip
+    assert all(k in s for k in keys)
+    assert abs(sum(s["time_budget_s"].values()) - s["sim_seconds"]) < 0.05
+
+
+def test_the_robots_decisions_do_not_change_when_the_simulators_truth_is_hidden(
+    place_run, monkeypatch
+):
+    """The truth channels the books read — which body the pads hold, which item a mask shows —
+    cut off: the robot looks, reaches, grasps and returns exactly as before, step for step."""
+    import wastesort.runs.eyes as eyes
+    from wastesort.motion.gripper import Gripper
+
+    monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
+    monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
+    blind = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5))
+    assert _decisions(blind) == _decisions(place_run)
+    assert blind.summary["grasps_succeeded"] == place_run.summary["grasps_succeeded"]
+    assert blind.summary["items_seen"] == 0  # the books, blinded, know nothing of the items
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "wastesort.cli", *args], capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (["--station", "pedestals", "--picker", "suction"], "picker"),
+        (["--station", "pedestals", "--placement", "toss"], "placement"),
+        (["--station", "floor"], "station"),
+    ],
+)
+def test_bad_pedestal_run_options_are_one_line_naming_the_field(args, field):
+    r = _cli("run", *args, "--minutes", "0.1", "--json")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and r.stdout == ""
