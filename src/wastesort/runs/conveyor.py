@@ -42,9 +42,10 @@ from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
-from .ledger import WATCH_S, EventLog, Ledger
-from .report import RunResult, bins_of, cycle_times, summarize, time_budget
+from .ledger import EventLog, Ledger, lot_number
+from .report import RunResult, run_result, summarize
 from .schedule import SCHEDULES, choose
+from .settings import check_choices, check_length
 
 PLACEMENTS = ("toss", "place")
 THROWS = ("line", "arc")  # the conveyor paper's move_L toss, or a release at a joint move's end
@@ -102,21 +103,18 @@ class RunConfig:
                               feed_rate=self.feed_rate)  # fmt: skip
 
     def validate(self) -> None:
-        for name, value, known in (
-            ("placement", self.placement, PLACEMENTS),
-            ("throw", self.throw, THROWS),
-            ("classifier", self.classifier, CLASSIFIERS),
-            ("masks", self.masks, ("model", "truth")),
-            ("picker", self.picker, PICKERS),
-            ("schedule", self.schedule, SCHEDULES),
-            ("item_velocity", self.item_velocity, ITEM_VELOCITIES),
-        ):
-            if value not in known:
-                raise ConfigError(name, f"unknown {value!r}; known: {', '.join(known)}")
-        if not self.minutes > 0:
-            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
-        if self.items is not None and self.items < 1:
-            raise ConfigError("items", f"must be >= 1, got {self.items}")
+        check_choices(
+            (
+                ("placement", self.placement, PLACEMENTS),
+                ("throw", self.throw, THROWS),
+                ("classifier", self.classifier, CLASSIFIERS),
+                ("masks", self.masks, ("model", "truth")),
+                ("picker", self.picker, PICKERS),
+                ("schedule", self.schedule, SCHEDULES),
+                ("item_velocity", self.item_velocity, ITEM_VELOCITIES),
+            )
+        )
+        check_length(self.minutes, self.items)
         if not 0 < self.belt_speed <= 0.6:
             raise ConfigError("belt_speed", f"must be in (0, 0.6] m/s, got {self.belt_speed}")
         if not 0 <= self.max_occluded <= 1:
@@ -167,17 +165,7 @@ class ConveyorRun:
         self.speed = 0.0  # the belt's, as the robot estimates it
         self.samples: list[float] = []  # along-belt velocities of items seen twice
         self.prev: Seen | None = None
-        self._steps = 0
-        self._steps_per_watch = round(WATCH_S / st.scene.model.opt.timestep)
-        self._progress = progress
-        st.watchers.append(self._watch)
-
-    def _watch(self) -> None:
-        self._steps += 1
-        if self._steps % self._steps_per_watch == 0:
-            self.ledger.watch()
-            if self._progress:
-                self._progress(WATCH_S)
+        self.ledger.keep_up(progress)
 
     def look(self) -> Seen:
         """A look, its tracks given velocities from the previous look, the belt speed refined:
@@ -297,7 +285,7 @@ class ConveyorRun:
                     "true_width_m": round(float(np.ptp(sc.item_vertices_W(item) @ closing_W)), 4),
                     "pad_on_item": bool(sc.item_body[item] in on_left | on_right),
                 }
-            self.log.add(t, "close", lot=_lot_no(lot), **books)
+            self.log.add(t, "close", lot=lot_number(lot), **books)
 
         self.st.watchers.append(watch)
         return watch
@@ -345,7 +333,7 @@ class ConveyorRun:
         err = (
             None if p_true is None else np.linalg.norm((track.at(d.time, self.speed) - p_true)[:2])
         )
-        log.add(d.time, "reach", lot=_lot_no(lot),
+        log.add(d.time, "reach", lot=lot_number(lot),
                 p_meet=[round(float(x), 3) for x in choice.p_meet_W],
                 track_error_m=None if err is None else round(float(err), 4))  # fmt: skip
         stats["grasps_attempted"] += 1
@@ -364,15 +352,15 @@ class ConveyorRun:
         bodies = list(st.scene.item_body)
         held_item = bodies.index(body) if body in bodies else -1
         if out.holds and held_item >= 0 and held_item != item:
-            log.add(d.time, "grasped_other", lot=_lot_no(lot))
+            log.add(d.time, "grasped_other", lot=lot_number(lot))
             item, lot = held_item, self.ledger.lot_of(held_item)
         if out.holds and (held_item < 0 or lot is None):  # the books watch nothing it throws
-            log.add(d.time, "holds_unknown", lot=_lot_no(lot))
+            log.add(d.time, "holds_unknown", lot=lot_number(lot))
             item, lot = None, None
         if not out.holds:  # empty pads, or pressing on each other
             _, _, left, right = st.drive.gripper.pad_forces(d)
             touched = sorted(bodies.index(b) if b in bodies else -1 for b in left | right)
-            log.add(d.time, "grasp_failed", lot=_lot_no(lot),
+            log.add(d.time, "grasp_failed", lot=lot_number(lot),
                     reason=out.reason or "nothing held", touched=touched,
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip
             st.drive.gripper.open(d)
@@ -380,7 +368,7 @@ class ConveyorRun:
             return False
         stats["grasps_succeeded"] += 1
         bin_name, kind = track.label, now.objects[k].kind
-        log.add(d.time, "grasped", lot=_lot_no(lot), label=kind, bin=bin_name)
+        log.add(d.time, "grasped", lot=lot_number(lot), label=kind, bin=bin_name)
         self.look()  # the arm is up and leaving: the look before the one after the release
         site, target = self.sites[bin_name], self.targets[bin_name]
         ran, reason = False, ""
@@ -408,7 +396,7 @@ class ConveyorRun:
             ran, held_at_open, reason = used is not None, res.held_at_open, res.reason
         if not ran:  # placing, or no toss fits from where the grasp ended: put it in instead
             if cfg.placement == "toss":
-                log.add(d.time, "place_instead", lot=_lot_no(lot), reason=reason)
+                log.add(d.time, "place_instead", lot=lot_number(lot), reason=reason)
             # Dropped from above the belt's height: a joint move down to the rim from the belt
             # swings the hand through the belt's edge.
             above = st.belt.top_z + 0.1 - float(target.p_W[2])
@@ -416,7 +404,7 @@ class ConveyorRun:
             res = place(st, body, target, above, speed_fraction=cfg.speed_fraction)
             ran, held_at_open, reason = res.placed, res.held_at_open, res.reason
         if not ran or not held_at_open:  # no toss it could run, or it slipped out on the way
-            log.add(d.time, "dropped", lot=_lot_no(lot),
+            log.add(d.time, "dropped", lot=lot_number(lot),
                     reason=reason or "slipped before the release")  # fmt: skip
             st.drive.gripper.open(d)
             stats["dropped"] += 1
@@ -424,7 +412,7 @@ class ConveyorRun:
                 self.ledger.dropped(lot)
             return True
         stats["released"] += 1
-        log.add(d.time, "released", lot=_lot_no(lot), target=site.name)
+        log.add(d.time, "released", lot=lot_number(lot), target=site.name)
         if lot is not None:
             self.ledger.released(lot, site.name, bin_name)
         return True
@@ -437,11 +425,7 @@ class ConveyorRun:
 
     def finish(self, wall_s: float) -> RunResult:
         """Let what is in the air come down, then close the books."""
-        t_stop = self.d.time
-        while self.ledger.loose and self.d.time < t_stop + 3.0:
-            self.st.run(0.1)
-        self.ledger.sync()
-        self.ledger.watch()
+        self.ledger.wait_for_landings()
         self.eyes.close()
         self.log.close()
         cfg = self.cfg
@@ -460,17 +444,10 @@ class ConveyorRun:
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
         summary = summarize("conveyor", settings, self.ledger, self.stats, sim_s, wall_s, demand,
                             belt)  # fmt: skip
-        summary |= cycle_times(self.log.events)
         summary["pad_on_item_at_close"] = sum(
             e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
         )
-        summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time))
-        bins = bins_of(self.st, self.ledger)
-        return RunResult(summary, self.log.events, self.ledger.rows(), bins)
-
-
-def _lot_no(lot) -> int | None:
-    return None if lot is None else lot.lot
+        return run_result(self.st, self.ledger, self.log.events, summary, self.t0)
 
 
 def run(cfg: RunConfig, model: Path | None = None, out_dir: Path | None = None,

@@ -254,6 +254,38 @@ class Ledger:
             self.flow.recycle(lot.item)
             self.current.pop(lot.item, None)
 
+    def keep_up(self, progress=None) -> None:
+        """Watch every WATCH_S of the station's stepping from now on, and tell `progress` the
+        simulated seconds as they go."""
+        steps, every = 0, round(WATCH_S / self.st.scene.model.opt.timestep)
+
+        def watcher():
+            nonlocal steps
+            steps += 1
+            if steps % every == 0:
+                self.watch()
+                if progress:
+                    progress(WATCH_S)
+
+        self.st.watchers.append(watcher)
+
+    def wait_for_landings(self, most_s: float = 3.0) -> None:
+        """Let what is in the air come down (at most `most_s`), then settle the books."""
+        t_stop = self.st.scene.data.time
+        while self.loose and self.st.scene.data.time < t_stop + most_s:
+            self.st.run(0.1)
+        self.sync()
+        self.watch()
+
+    def released_lots(self) -> list[Lot]:
+        """Lots let go over a bin by the arm whose fate is settled."""
+        return [lot for lot in self.lots if lot.t_release is not None and lot.fate]
+
+    def landed_in_target(self) -> int:
+        """Released lots at rest in the bin they were thrown or placed at."""
+        return sum(lot.landed_in is not None and lot.landed_in == lot.target
+                   for lot in self.released_lots())  # fmt: skip
+
     def settled(self) -> int:
         """Lots whose fate is final."""
         return sum(lot.fate is not None for lot in self.lots)
@@ -271,6 +303,11 @@ class Ledger:
 
     def rows(self) -> list[dict]:
         return [asdict(lot) for lot in self.lots]
+
+
+def lot_number(lot: Lot | None) -> int | None:
+    """A lot's number for the event log; None for what the books cannot name."""
+    return None if lot is None else lot.lot
 
 
 def rate_per_hour(count: int, sim_seconds: float) -> float:

@@ -35,8 +35,9 @@ from wastesort.skills.throw import bin_target
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
-from .ledger import WATCH_S, EventLog, Ledger, PedestalFlow, fraction
-from .report import RunResult, bins_of, cycle_times, summarize, time_budget
+from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number
+from .report import RunResult, run_result, summarize
+from .settings import check_choices, check_length
 
 PLACEMENTS = ("place",)
 CLASSIFIERS = ("detector", "vlm", "oracle")
@@ -78,18 +79,15 @@ class PedestalsRunConfig:
         return station_layout("pedestals", path)
 
     def validate(self) -> None:
-        for name, value, known in (
-            ("placement", self.placement, PLACEMENTS),
-            ("classifier", self.classifier, CLASSIFIERS),
-            ("masks", self.masks, ("model", "truth")),
-            ("picker", self.picker, PICKERS),
-        ):
-            if value not in known:
-                raise ConfigError(name, f"unknown {value!r}; known: {', '.join(known)}")
-        if not self.minutes > 0:
-            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
-        if self.items is not None and self.items < 1:
-            raise ConfigError("items", f"must be >= 1, got {self.items}")
+        check_choices(
+            (
+                ("placement", self.placement, PLACEMENTS),
+                ("classifier", self.classifier, CLASSIFIERS),
+                ("masks", self.masks, ("model", "truth")),
+                ("picker", self.picker, PICKERS),
+            )
+        )
+        check_length(self.minutes, self.items)
         if not self.grip_n > 0:
             raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
         if not 0 < self.speed_fraction <= 1:
@@ -117,17 +115,7 @@ class PedestalsRun:
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
         self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it
-        self._steps = 0
-        self._steps_per_watch = round(WATCH_S / st.scene.model.opt.timestep)
-        self._progress = progress
-        st.watchers.append(self._watch)
-
-    def _watch(self) -> None:
-        self._steps += 1
-        if self._steps % self._steps_per_watch == 0:
-            self.ledger.watch()
-            if self._progress:
-                self._progress(WATCH_S)
+        self.ledger.keep_up(progress)
 
     def _tries(self, p_W: np.ndarray) -> int:
         return sum(np.linalg.norm((m - p_W)[:2]) < SAME_ITEM_M for m in self.misses)
@@ -169,10 +157,10 @@ class PedestalsRun:
         self.stats["grasps_attempted"] += 1
         if lot is not None:
             lot.grasps += 1
-        self.log.add(self.d.time, "reach", lot=_lot_no(lot), label=target.bin.value)
+        self.log.add(self.d.time, "reach", lot=lot_number(lot), label=target.bin.value)
         out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.2)
         if not out.holds:
-            self.log.add(self.d.time, "grasp_failed", lot=_lot_no(lot),
+            self.log.add(self.d.time, "grasp_failed", lot=lot_number(lot),
                          reason=out.reason or "nothing held")  # fmt: skip
             self.st.drive.gripper.open(self.d)
             self.misses.append(target.p_WO)
@@ -185,12 +173,12 @@ class PedestalsRun:
         if held_item != item:
             item = held_item
             lot = self.ledger.lot_of(item) if item >= 0 else None
-        self.log.add(self.d.time, "grasped", lot=_lot_no(lot), label=target.object.kind,
+        self.log.add(self.d.time, "grasped", lot=lot_number(lot), label=target.object.kind,
                      bin=target.bin.value)  # fmt: skip
         res = place(self.st, None if item < 0 else bodies[item], self.collect_target,
                     above_m=0.12, speed_fraction=self.cfg.speed_fraction)  # fmt: skip
         if not res.placed or not res.held_at_open:
-            self.log.add(self.d.time, "dropped", lot=_lot_no(lot),
+            self.log.add(self.d.time, "dropped", lot=lot_number(lot),
                          reason=res.reason or "slipped before the release")  # fmt: skip
             self.st.drive.gripper.open(self.d)
             self.stats["dropped"] += 1
@@ -198,7 +186,7 @@ class PedestalsRun:
                 self.ledger.dropped(lot)
         else:
             self.stats["released"] += 1
-            self.log.add(self.d.time, "released", lot=_lot_no(lot), target=self.collect.name)
+            self.log.add(self.d.time, "released", lot=lot_number(lot), target=self.collect.name)
             if lot is not None:
                 self.ledger.released(lot, self.collect.name, target.bin.value)
         self.back_to_ready(after_release=True)
@@ -221,19 +209,14 @@ class PedestalsRun:
 
     def finish(self, wall_s: float) -> RunResult:
         """Let what is in the air come down, then close the books."""
-        t_stop = self.d.time
-        while self.ledger.loose and self.d.time < t_stop + 3.0:
-            self.st.run(0.1)
-        self.ledger.watch()
+        self.ledger.wait_for_landings()
         self.eyes.close()
         self.log.close()
         cfg, lots = self.cfg, self.ledger.lots
         settings = {"placement": cfg.placement, "throw": None, "classifier": cfg.classifier,
                     "picker": cfg.picker, "masks": cfg.masks, "seed": cfg.seed}  # fmt: skip
         held = self.stats["grasps_succeeded"]
-        released = [lot for lot in lots if lot.t_release is not None and lot.fate]
-        in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target
-                        for lot in released)  # fmt: skip
+        released, in_target = self.ledger.released_lots(), self.ledger.landed_in_target()
         extras = {
             "items_total": len(lots),
             "items_attempted": sum(lot.grasps > 0 for lot in lots),
@@ -246,15 +229,8 @@ class PedestalsRun:
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
         summary = summarize("pedestals", settings, self.ledger, self.stats, sim_s, wall_s,
                             demand, extras)  # fmt: skip
-        summary |= cycle_times(self.log.events)
-        summary["time_budget_s"] = time_budget(self.log.events, self.t0, float(self.d.time),
-                                               STATE_OF_EVENT, "look")  # fmt: skip
-        bins = bins_of(self.st, self.ledger)
-        return RunResult(summary, self.log.events, self.ledger.rows(), bins)
-
-
-def _lot_no(lot) -> int | None:
-    return None if lot is None else lot.lot
+        return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
+                          STATE_OF_EVENT, "look")  # fmt: skip
 
 
 def run(cfg: PedestalsRunConfig, model: Path | None = None, out_dir: Path | None = None,

@@ -88,8 +88,7 @@ def summarize(station: str, settings: dict, ledger: Ledger, stats: dict, sim_s: 
     it reports it), the books' counts and rates, then `extras` (the station's own), then the
     arm's torque."""
     c = ledger.counts()
-    released = [lot for lot in ledger.lots if lot.t_release is not None and lot.fate]
-    in_target = sum(lot.landed_in is not None and lot.landed_in == lot.target for lot in released)
+    released, in_target = ledger.released_lots(), ledger.landed_in_target()
     landed = c["sorted"] + c["wrong_bin"] + c["missed"]
     return {
         "station": station,
@@ -120,6 +119,17 @@ def summarize(station: str, settings: dict, ledger: Ledger, stats: dict, sim_s: 
         "torque_peak_ratio": [round(float(x), 3) for x in demand.peak_ratio],
         "torque_clipped_seconds": round(demand.clipped_s, 3),
     }
+
+
+def run_result(station, ledger: Ledger, events: list[dict], summary: dict, t0: float,
+               states: dict[str, str] = STATE_OF_EVENT, first_state: str = "measure_belt",
+               ) -> RunResult:  # fmt: skip
+    """The run's result: `summary` with the pick and release medians and the time budget from
+    `events`, the books' rows and the sorting bins."""
+    t_end = float(station.scene.data.time)
+    summary = summary | cycle_times(events)
+    summary["time_budget_s"] = time_budget(events, t0, t_end, states, first_state)
+    return RunResult(summary, events, ledger.rows(), bins_of(station, ledger))
 
 
 def bins_of(station, ledger: Ledger) -> list[dict]:
