@@ -14,7 +14,7 @@ SEED = 1  # three items, two of which the antipodal sampler finds pairs on
 
 @pytest.fixture(scope="module")
 def place_run():
-    return run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5))
+    return run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
 
 
 def _decisions(result) -> list[tuple]:
@@ -50,10 +50,38 @@ def test_the_robots_decisions_do_not_change_when_the_simulators_truth_is_hidden(
 
     monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
     monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
-    blind = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5))
+    blind = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
     assert _decisions(blind) == _decisions(place_run)
     assert blind.summary["grasps_succeeded"] == place_run.summary["grasps_succeeded"]
     assert blind.summary["items_seen"] == 0  # the books, blinded, know nothing of the items
+
+
+def test_the_stream_sets_pool_items_on_emptied_pedestals_only():
+    from dataclasses import replace
+
+    from wastesort import stations
+    from wastesort.world.config_file import station_layout
+
+    st = stations.build("pedestals", replace(station_layout("pedestals"), pool=2), SEED)
+    sc = st.scene
+    assert len(sc.items) == 5 and st.parked == [3, 4]
+    assert st.refill() == 0  # every pedestal still holds its item
+    st.park(0)  # the item on the first pedestal taken away
+    assert st.on_pedestal(sc.p_W(0)) is None
+    assert st.refill() == 1 and st.parked == [4, 0]
+    st.run(0.5)
+    assert st.on_pedestal(sc.p_W(3)) == 0 and st.fed == [(st.fed[0][0], 3)]
+    assert [st.on_pedestal(sc.p_W(i)) for i in (1, 2)] == [1, 2]
+
+
+def test_with_the_stream_the_run_goes_on_past_the_first_three_items():
+    r = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.75, picker="gpd"))
+    s = r.summary
+    restocks = [e for e in r.events if e["event"] == "restock"]
+    assert restocks and restocks[0]["items"] >= 1
+    assert s["items_total"] > 3 and s["released"] > 3
+    assert s["landed_in_target"] == s["released"]
+    assert "restock" in s["time_budget_s"]
 
 
 def _cli(*args):

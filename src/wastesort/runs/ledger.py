@@ -114,8 +114,9 @@ class ConveyorFlow:
 
 
 class PedestalFlow:
-    """The pedestals' part: the items standing on the pedestals when the run starts arrive, none
-    leaves by itself, and an item is in play while it stands on a pedestal top."""
+    """The pedestals' part: the items standing on the pedestals when the run starts arrive, and
+    those the station's stream sets on emptied ones; none leaves by itself; an item is in play
+    while it stands on a pedestal top, and a lot with a fate goes back to the pool."""
 
     off_support = "off_pedestal"
     belt_slow_s = 0.0
@@ -125,9 +126,11 @@ class PedestalFlow:
         t = float(station.scene.data.time)
         self._new = [(t, it.id) for it in station.scene.items
                      if self.in_play(station.scene.p_W(it.id))]  # fmt: skip
+        self._fed = len(station.fed)
 
     def arrivals(self) -> list[tuple[float, int]]:
-        new, self._new = self._new, []
+        new, self._new = self._new + self.st.fed[self._fed :], []
+        self._fed = len(self.st.fed)
         return new
 
     def departures(self) -> list[tuple[float, int]]:
@@ -143,14 +146,10 @@ class PedestalFlow:
         return False
 
     def in_play(self, p: np.ndarray) -> bool:
-        half = np.asarray(self.st.layout.pedestal_size[:2]) / 2
-        return any(
-            bool(np.all(np.abs(p[:2] - top[:2]) <= half) and p[2] > top[2] - 0.02)
-            for top in self.st.pedestal_tops_W
-        )
+        return self.st.on_pedestal(p) is not None
 
     def recycle(self, item: int) -> None:
-        pass
+        self.st.park(item)
 
 
 class Ledger:

@@ -9,14 +9,15 @@ the material classifier and back-projection onto the calibrated pedestal tops, f
 objects. The grasp is planned on the fused multi-view cloud (antipodal by default, as DrakeSort).
 The robot decides from its cameras and its gripper's reading only; the books follow the
 simulator's truth beside it. A grasp that holds nothing is tried once more on a new look, then
-the item is left; the run ends when a look finds nothing it can grasp, or at `minutes` or
-`items`.
+the item is left. When a look finds nothing it can grasp, the station's stream sets new items
+on the emptied pedestals (as an operator would); the run ends when it can set none, or at
+`minutes` or `items`.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,7 @@ STATE_OF_EVENT = {
     "dropped": "to_ready",
     "grasp_failed": "to_ready",
     "ready": "look",
+    "restock": "restock",  # new items set on the emptied pedestals, settling
 }
 
 
@@ -71,12 +73,16 @@ class PedestalsRunConfig:
     lift_m: float = 0.10
     speed_fraction: float = 1.0  # of the iiwa 14's datasheet joint limits
     latency_s: float = 0.15  # simulated time from a look to acting on it (one perception step)
+    # New items on the emptied pedestals whenever a look finds nothing to grasp, from a pool of
+    # this many, recycled once their lots have a fate; 0: only the three items set at the start.
+    stream_pool: int = 12
     vlm: VlmSettings = field(default_factory=VlmSettings)
     layout_file: str | None = None  # TOML or YAML of pedestal layout fields, as `render` takes
 
     def layout(self):
         path = None if self.layout_file is None else Path(self.layout_file)
-        return station_layout("pedestals", path)
+        layout = station_layout("pedestals", path)
+        return replace(layout, pool=max(layout.pool, self.stream_pool))
 
     def validate(self) -> None:
         check_choices(
@@ -88,6 +94,8 @@ class PedestalsRunConfig:
             )
         )
         check_length(self.minutes, self.items)
+        if self.stream_pool < 0:
+            raise ConfigError("stream_pool", f"must be >= 0, got {self.stream_pool}")
         if not self.grip_n > 0:
             raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
         if not 0 < self.speed_fraction <= 1:
@@ -192,6 +200,16 @@ class PedestalsRun:
         self.back_to_ready(after_release=True)
         return True
 
+    def restock(self) -> bool:
+        """The station's stream sets new items on the emptied pedestals and they settle; False
+        when none could be set (no pedestal empty, or the pool used up)."""
+        n = self.st.refill()
+        self.log.add(self.d.time, "restock", items=n)
+        if n:
+            self.st.run(0.5)
+            self.ledger.sync()
+        return n > 0
+
     def back_to_ready(self, after_release: bool = False) -> None:
         """To the ready pose, out of the cameras' view. After a release, an arm that cannot get
         there within READY_WITHIN_S, or meets a torque limit on the way, counts as unstable."""
@@ -242,6 +260,7 @@ def run(cfg: PedestalsRunConfig, model: Path | None = None, out_dir: Path | None
         r.st.watchers.append(lambda: video.step(r.st))
     end = r.t0 + 60.0 * cfg.minutes
     while r.d.time < end and (cfg.items is None or r.ledger.settled() < cfg.items):
-        if not r.step():
+        r.ledger.sync()
+        if not r.step() and not (cfg.stream_pool and r.restock()):
             break
     return r.finish(time.perf_counter() - wall0)

@@ -23,7 +23,15 @@ from wastesort.world.spawn import add_items, resting_height, resting_quat
 from wastesort.world.taxonomy import Bin
 from wastesort.world.textures import add_texture_material, belt_image
 
-from .stage import ArmDrive, add_floor_bin, add_room, add_station_camera, drive_arm, run_for
+from .stage import (
+    ArmDrive,
+    add_floor_bin,
+    add_room,
+    add_station_camera,
+    drive_arm,
+    parking_pose,
+    run_for,
+)
 
 STAND_M = 0.22  # square top of the arm's stand
 
@@ -108,7 +116,7 @@ class ConveyorStation:
             ),
         ]
 
-        parking = [_parking_pose(i, layout.room_size) for i in range(layout.items)]
+        parking = [parking_pose(i, layout.room_size) for i in range(layout.items)]
         items, _ = add_items(spec, rng, layout.kinds, parking)
         for it in items:
             spec.body(it.body).gravcomp = 1.0  # parked items float: no contacts, no cost
@@ -140,7 +148,7 @@ class ConveyorStation:
     def park(self, item: int) -> None:
         """Return an item to the pool: floating out of view, gravity compensated, so a parked item
         has no contacts and costs the solver nothing."""
-        self.scene.set_item_pose(item, _parking_pose(item, self.layout.room_size)[0])
+        self.scene.set_item_pose(item, parking_pose(item, self.layout.room_size)[0])
         self.scene.model.body_gravcomp[self.scene.item_body[item]] = 1.0
         self.parked.append(item)
 
@@ -168,10 +176,3 @@ class ConveyorStation:
 
     def run(self, seconds: float) -> None:
         run_for(self, seconds)
-
-
-def _parking_pose(i: int, room: float) -> tuple[np.ndarray, np.ndarray]:
-    """A grid in the air beyond the room, where no camera looks, 0.4 m apart so no two touch."""
-    row, col = divmod(i, 20)
-    p = np.array([room + 5.0 + 0.4 * col, 0.4 * row, 1.0])
-    return p, np.array([1.0, 0, 0, 0])

@@ -20,7 +20,15 @@ from wastesort.world.robots import ArmUnit, attach_iiwa_robotiq
 from wastesort.world.scene import Scene, compile_scene, new_world_spec
 from wastesort.world.spawn import add_items, resting_height, resting_quat
 
-from .stage import ArmDrive, add_floor_bin, add_room, add_station_camera, drive_arm, run_for
+from .stage import (
+    ArmDrive,
+    add_floor_bin,
+    add_room,
+    add_station_camera,
+    drive_arm,
+    parking_pose,
+    run_for,
+)
 
 
 @dataclass
@@ -32,6 +40,9 @@ class PedestalsStation:
     rng: np.random.Generator
     pedestal_tops_W: np.ndarray  # (n, 3) centre of each pedestal's top face
     watchers: list[Callable[[], None]] = field(default_factory=list)  # called after every step
+    parked: list[int] = field(default_factory=list)  # the pool: items out of view, in order
+    fed: list[tuple[float, int]] = field(default_factory=list)  # (time, item) set on a pedestal
+    pool_rng: np.random.Generator | None = None  # how refilled items lie on their pedestals
 
     @classmethod
     def build(cls, layout: PedestalsLayout, seed: int) -> PedestalsStation:
@@ -75,18 +86,58 @@ class PedestalsStation:
             ),
         ]
 
-        # Items are created at height and placed on their pedestals once compiled.
+        # Items are created at height and placed on their pedestals once compiled. The pool
+        # draws from its own stream, so the pedestals' first items are the same with or without.
         poses = [(p + [0, 0, 0.3], np.array([1.0, 0, 0, 0])) for p in tops]
         items, _ = add_items(spec, rng, layout.kinds, poses)
+        n = len(items)
+        parking = [parking_pose(n + i, layout.room_size) for i in range(layout.pool)]
+        pool, _ = add_items(spec, np.random.default_rng([seed, 1]), layout.kinds, parking, n)
+        for it in pool:
+            spec.body(it.body).gravcomp = 1.0  # parked items float: no contacts, no cost
+        items += pool
         scene = compile_scene(spec, items, bins, cameras)
         drive = drive_arm(scene, arm, layout.arm_ready, attach, (layout.robot_x, 0, 0))
         for it, p in zip(items, tops):
             ext = np.asarray(it.extents)
             q = resting_quat(rng, ext)
             scene.set_item_pose(it.id, p + [0, 0, resting_height(ext, q) + 0.005], q)
-        station = cls(layout, scene, arm, drive, rng, tops)
+        station = cls(layout, scene, arm, drive, rng, tops, parked=[it.id for it in pool],
+                      pool_rng=np.random.default_rng([seed, 2]))  # fmt: skip
         station.run(0.5)
         return station
+
+    def on_pedestal(self, p_W: np.ndarray) -> int | None:
+        """The pedestal whose top `p_W` stands on (within its footprint, above its top), if any."""
+        half = np.asarray(self.layout.pedestal_size[:2]) / 2
+        for k, top in enumerate(self.pedestal_tops_W):
+            if np.all(np.abs(p_W[:2] - top[:2]) <= half) and p_W[2] > top[2] - 0.02:
+                return k
+        return None
+
+    def refill(self) -> int:
+        """Set an item of the pool on each pedestal nothing stands on (the world's stream, as an
+        operator would); returns how many were set."""
+        sc = self.scene
+        taken = {self.on_pedestal(sc.p_W(it.id)) for it in sc.items if it.id not in self.parked}
+        n = 0
+        for k, top in enumerate(self.pedestal_tops_W):
+            if k in taken or not self.parked:
+                continue
+            item = self.parked.pop(0)
+            ext = np.asarray(sc.items[item].extents)
+            q = resting_quat(self.pool_rng, ext)
+            sc.set_item_pose(item, top + [0, 0, resting_height(ext, q) + 0.005], q)
+            sc.model.body_gravcomp[sc.item_body[item]] = 0.0
+            self.fed.append((float(sc.data.time), item))
+            n += 1
+        return n
+
+    def park(self, item: int) -> None:
+        """Return an item to the pool, floating out of view."""
+        self.scene.set_item_pose(item, parking_pose(item, self.layout.room_size)[0])
+        self.scene.model.body_gravcomp[self.scene.item_body[item]] = 1.0
+        self.parked.append(item)
 
     def step(self) -> None:
         self.drive.step(self.scene.data)

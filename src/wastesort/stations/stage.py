@@ -82,6 +82,14 @@ def add_station_camera(
     return name
 
 
+def parking_pose(i: int, room: float) -> tuple[np.ndarray, np.ndarray]:
+    """A grid in the air beyond the room, where no camera looks, 0.4 m apart so no two touch:
+    where a station keeps the items of its pool, gravity compensated, out of contact."""
+    row, col = divmod(i, 20)
+    p = np.array([room + 5.0 + 0.4 * col, 0.4 * row, 1.0])
+    return p, np.array([1.0, 0, 0, 0])
+
+
 def home_arm(scene: Scene, arm: ArmUnit, q_ready: tuple[float, ...] | None = None) -> None:
     """Joints at `q_ready`, or at the Menagerie home keyframe; torques come from the drive."""
     d = scene.data

@@ -169,6 +169,7 @@ class PedestalsLayout:
     throw_bins: list[BinPlacement] = field(default_factory=_pedestal_throw_bins)
     max_throw_m: float = 2.0
     room_size: float = 6.0
+    pool: int = 0  # items kept out of view to set on emptied pedestals (the run's stream)
     arm_ready: tuple[float, ...] = (
         0.0,
         -0.5,
@@ -192,6 +193,8 @@ class PedestalsLayout:
         _check_kinds("kinds", self.kinds)
         _positive("room_size", self.room_size)
         _positive("max_throw_m", self.max_throw_m)
+        if self.pool < 0:
+            raise ConfigError("pool", f"must be >= 0, got {self.pool}")
         _check_bins_in_room("collection_bin", [self.collection_bin], self.room_size / 2)
         _check_bins_in_room("throw_bins", self.throw_bins, self.room_size / 2)
         for i, b in enumerate(self.throw_bins):

@@ -15,10 +15,12 @@ def add_items(
     rng: np.random.Generator,
     kinds: tuple[str, ...],
     poses: list[tuple[np.ndarray, np.ndarray]],
+    first: int = 0,
 ) -> tuple[list[Item], list[ItemGeometry]]:
-    """One item of a random kind at each (p_W, quat_W) in `poses`; item i is body `item{i}`."""
+    """One item of a random kind at each (p_W, quat_W) in `poses`; item i is body `item{i}`,
+    numbered from `first`."""
     items, shapes = [], []
-    for i, (p_W, quat_W) in enumerate(poses):
+    for i, (p_W, quat_W) in enumerate(poses, start=first):
         kind = kinds[rng.integers(len(kinds))]
         shape = generate_item(kind, rng)
         body = f"item{i}"
