@@ -166,6 +166,23 @@ def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
     assert grasped and all(e["bin"] == "metal" for e in grasped)
     released = [e for e in result.events if e["event"] == "released"]
     assert all(e["target"] == "bin_metal" for e in released)
+    vlm_books = result.summary["vlm"]
+    assert vlm_books["answered"] == vlm_books["requests"] > 0 and vlm_books["fallbacks"] == 0
+
+
+def test_a_run_whose_vlm_is_down_goes_on_with_the_detectors_labels_and_counts_each_fallback():
+    """DrakeSort's pipeline with its VLM unreachable mid-run (a closed loopback port): every
+    label falls back, is counted by reason in the summary, and the arm still puts items away."""
+    from wastesort.runs.pedestals import PedestalsRunConfig, run
+
+    vlm = VlmSettings("fake-vlm", "http://127.0.0.1:9/v1", "k", timeout_s=0.5, retries=0)
+    cfg = PedestalsRunConfig(masks="truth", classifier="vlm", seed=1, minutes=0.3,
+                             stream_pool=0, vlm=vlm)  # fmt: skip
+    result = run(cfg)
+    books = result.summary["vlm"]
+    assert books["requests"] > 0 and books["answered"] == 0
+    assert books["fallbacks"] == books["requests"] == sum(books["failures"].values())
+    assert result.summary["released"] >= 1
 
 
 def test_the_perception_bench_scores_the_labels_the_vlm_gives(server):

@@ -146,13 +146,7 @@ def run(cfg: PerceptionBench, detector, classifier, progress=None) -> dict:
     }
     if isinstance(classifier, VlmClassifier):
         s = classifier.stats
-        result["vlm"] = {
-            "requests": s.requests,
-            "answered": s.answered,
-            "cached": s.cached,
-            "fallbacks": s.fallbacks,
-            "failures": s.failures,
-        }
+        result["vlm"] = s.as_dict()
         if s.fallbacks:
             reasons = ", ".join(f"{k} ×{v}" for k, v in sorted(s.failures.items()))
             result["notes"].append(

@@ -71,6 +71,10 @@ class VlmStats:
         self.fallbacks += 1
         self.failures[reason] = self.failures.get(reason, 0) + 1
 
+    def as_dict(self) -> dict:
+        return {"requests": self.requests, "answered": self.answered, "cached": self.cached,
+                "fallbacks": self.fallbacks, "failures": dict(self.failures)}  # fmt: skip
+
 
 def crop(rgb: np.ndarray, box, margin: float) -> np.ndarray:
     x0, y0, x1, y1 = box

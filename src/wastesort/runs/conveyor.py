@@ -447,6 +447,7 @@ class ConveyorRun:
         summary["pad_on_item_at_close"] = sum(
             e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
         )
+        summary |= self.eyes.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0)
 
 

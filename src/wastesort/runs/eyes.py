@@ -70,6 +70,12 @@ class Eyes:
             items.append(observed_item(o.views[0], frames))
         return Seen(tracks, seen.objects, items, float(sc.data.time))
 
+    def report(self) -> dict:
+        """For the summary: with the VLM classifier, its requests, answers and fallbacks (a VLM
+        that times out or answers garbage mid-run falls back to the detector's label)."""
+        stats = getattr(self.classifier, "stats", None)
+        return {} if stats is None else {"vlm": stats.as_dict()}
+
     def close(self) -> None:
         for c in self.cameras:
             c.close()

@@ -247,6 +247,7 @@ class PedestalsRun:
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
         summary = summarize("pedestals", settings, self.ledger, self.stats, sim_s, wall_s,
                             demand, extras)  # fmt: skip
+        summary |= self.eyes.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                           STATE_OF_EVENT, "look")  # fmt: skip
 
