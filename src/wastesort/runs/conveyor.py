@@ -348,9 +348,7 @@ class ConveyorRun:
         # The robot decides from its gripper's reading (both pads pressing, the fingers short
         # of meeting). The books follow what the pads hold in truth, which may be a neighbour of
         # the item aimed at, or nothing the books know.
-        body = st.drive.gripper.held_body(d)
-        bodies = list(st.scene.item_body)
-        held_item = bodies.index(body) if body in bodies else -1
+        held_item = st.scene.item_of_body(st.drive.gripper.held_body(d))
         if out.holds and held_item >= 0 and held_item != item:
             log.add(d.time, "grasped_other", lot=lot_number(lot))
             item, lot = held_item, self.ledger.lot_of(held_item)
@@ -359,7 +357,7 @@ class ConveyorRun:
             item, lot = None, None
         if not out.holds:  # empty pads, or pressing on each other
             _, _, left, right = st.drive.gripper.pad_forces(d)
-            touched = sorted(bodies.index(b) if b in bodies else -1 for b in left | right)
+            touched = sorted(st.scene.item_of_body(b) for b in left | right)
             log.add(d.time, "grasp_failed", lot=lot_number(lot),
                     reason=out.reason or "nothing held", touched=touched,
                     gap=round(st.drive.gripper.gap(d), 4))  # fmt: skip

@@ -175,15 +175,14 @@ class PedestalsRun:
             self.back_to_ready()
             return True
         self.stats["grasps_succeeded"] += 1
-        body = self.st.drive.gripper.held_body(self.d)  # the books' only
-        bodies = list(self.st.scene.item_body)
-        held_item = bodies.index(body) if body in bodies else -1
+        sc = self.st.scene
+        held_item = sc.item_of_body(self.st.drive.gripper.held_body(self.d))  # the books' only
         if held_item != item:
             item = held_item
             lot = self.ledger.lot_of(item) if item >= 0 else None
         self.log.add(self.d.time, "grasped", lot=lot_number(lot), label=target.object.kind,
                      bin=target.bin.value)  # fmt: skip
-        res = place(self.st, None if item < 0 else bodies[item], self.collect_target,
+        res = place(self.st, None if item < 0 else int(sc.item_body[item]), self.collect_target,
                     above_m=0.12, speed_fraction=self.cfg.speed_fraction)  # fmt: skip
         if not res.placed or not res.held_at_open:
             self.log.add(self.d.time, "dropped", lot=lot_number(lot),

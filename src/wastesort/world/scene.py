@@ -82,6 +82,11 @@ class Scene:
         )
         return np.vstack([mesh_vertices_W(m, self.data, g) for g in meshes[0]])
 
+    def item_of_body(self, body: int | None) -> int:
+        """The item whose body `body` is, −1 for none (or a body that is no item)."""
+        hits = np.flatnonzero(self.item_body == body) if body is not None else ()
+        return int(hits[0]) if len(hits) else -1
+
     def item_speed(self, item: int) -> float:
         dof = self.model.jnt_dofadr[self.model.body_jntadr[self.item_body[item]]]
         return float(np.linalg.norm(self.data.qvel[dof : dof + 3]))
