@@ -1,6 +1,6 @@
 """The pedestals station sorting closed-loop: three views fused, antipodal grasps on the fused
-cloud, picks with the iiwa 14, places into the collection bin, back to ready; and a robot whose
-decisions come from its sensors alone."""
+cloud, picks with the iiwa 14, throws into the bins of the labels (or places into the collection
+bin), back to ready; and a robot whose decisions come from its sensors alone."""
 
 import subprocess
 import sys
@@ -14,7 +14,13 @@ SEED = 1  # three items, two of which the antipodal sampler finds pairs on
 
 @pytest.fixture(scope="module")
 def place_run():
-    return run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
+    return run(PedestalsRunConfig("place", masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
+
+
+@pytest.fixture(scope="module")
+def toss_run():
+    return run(PedestalsRunConfig("toss", "arc", masks="truth", classifier="oracle", seed=SEED,
+                                  items=4, picker="gpd"))  # fmt: skip
 
 
 def _decisions(result) -> list[tuple]:
@@ -50,10 +56,44 @@ def test_the_robots_decisions_do_not_change_when_the_simulators_truth_is_hidden(
 
     monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
     monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
-    blind = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
+    blind = run(PedestalsRunConfig("place", masks="truth", seed=SEED, minutes=0.5, stream_pool=0))
     assert _decisions(blind) == _decisions(place_run)
     assert blind.summary["grasps_succeeded"] == place_run.summary["grasps_succeeded"]
     assert blind.summary["items_seen"] == 0  # the books, blinded, know nothing of the items
+
+
+def test_arc_throws_land_the_items_in_the_bins_of_their_labels_and_the_arm_comes_back(toss_run):
+    s = toss_run.summary
+    assert s["placement"] == "toss" and s["throw"] == "arc"
+    thrown = [e for e in toss_run.events
+              if e["event"] == "released" and e["target"] != "bin_collect"]  # fmt: skip
+    assert len(thrown) >= 3  # the oracle's labels: every metal, paper and plastic item thrown
+    lots = {row["lot"]: row for row in toss_run.lots}
+    for e in thrown:
+        lot = lots[e["lot"]]
+        assert lot["target"] == f"bin_{lot['label']}" and lot["landed_in"] == lot["target"]
+        # Came down through the rim's height inside the opening (half of 0.5 m, less the wall).
+        assert lot["landing_error_m"] is not None and lot["landing_error_m"] < 0.22
+    assert s["unstable_after_release"] == 0 and s["torque_clipped_seconds"] == 0.0
+    assert s["landing_error_m_median"] < 0.15 and s["sort_accuracy"] == 1.0
+    readies = [e for e in toss_run.events if e["event"] == "ready"]
+    assert all(e["reached"] and e["seconds"] < 3.0 for e in readies)
+
+
+def test_a_thrown_items_decisions_do_not_change_when_the_simulators_truth_is_hidden(
+    toss_run, monkeypatch
+):
+    import wastesort.runs.eyes as eyes
+    from wastesort.motion.gripper import Gripper
+
+    monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
+    monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
+    minutes = toss_run.summary["sim_seconds"] / 60
+    blind = run(PedestalsRunConfig("toss", "arc", masks="truth", classifier="oracle", seed=SEED,
+                                   minutes=minutes, picker="gpd"))  # fmt: skip
+    acts = ("look", "reach", "grasped", "released", "place_instead", "ready")
+    assert [(e["event"], e["t"]) for e in blind.events if e["event"] in acts][:12] == [
+        (e["event"], e["t"]) for e in toss_run.events if e["event"] in acts][:12]  # fmt: skip
 
 
 def test_the_stream_sets_pool_items_on_emptied_pedestals_only():
@@ -75,7 +115,7 @@ def test_the_stream_sets_pool_items_on_emptied_pedestals_only():
 
 
 def test_with_the_stream_the_run_goes_on_past_the_first_three_items():
-    r = run(PedestalsRunConfig(masks="truth", seed=SEED, minutes=0.75, picker="gpd"))
+    r = run(PedestalsRunConfig("place", masks="truth", seed=SEED, minutes=0.75, picker="gpd"))
     s = r.summary
     restocks = [e for e in r.events if e["event"] == "restock"]
     assert restocks and restocks[0]["items"] >= 1
@@ -93,7 +133,8 @@ def _cli(*args):
     "args,field",
     [
         (["--station", "pedestals", "--picker", "suction"], "picker"),
-        (["--station", "pedestals", "--placement", "toss"], "placement"),
+        (["--station", "pedestals", "--placement", "fling"], "placement"),
+        (["--station", "pedestals", "--throw", "line"], "throw"),
         (["--station", "floor"], "station"),
     ],
 )

@@ -34,6 +34,10 @@ LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, 
 RUN_THROW_DEFAULT = "arc"  # RunConfig.throw
 TOSS_THROW_DEFAULT = "line"  # TossBench.throw
 THROW_HELP = "line (the conveyor paper's move_L toss) | arc (let go at the end of one joint move)"
+RUN_THROW_HELP = (
+    "arc (let go at the end of one joint move) | line (conveyor: the conveyor paper's move_L) | "
+    "keyframes (pedestals: DrakeSort's keyframed swing)"
+)
 
 
 def report(result: dict, as_json: bool, title: str, skip: tuple[str, ...] = ()) -> None:
@@ -443,9 +447,9 @@ def fit_grasp_scorer(
 def run_station(
     station: str = typer.Option("conveyor", help="conveyor | pedestals"),
     placement: str | None = typer.Option(
-        None, help="toss | place (conveyor, default toss); place (pedestals, the default)"
+        None, help="toss (the default) | place (pedestals: into the collection bin)"
     ),
-    throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
+    throw: str = typer.Option(RUN_THROW_DEFAULT, help=RUN_THROW_HELP),
     items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
     minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
@@ -491,9 +495,9 @@ def run_station(
     if station == "pedestals":
         from wastesort.runs.pedestals import PedestalsRunConfig, run
 
-        placement = placement or "place"
-        cfg = PedestalsRunConfig(placement, minutes, items, classifier, masks,
-                                 picker or "antipodal", seed, vlm=vlm,
+        placement = placement or "toss"
+        cfg = PedestalsRunConfig(placement, throw, minutes, items, classifier, masks,
+                                 picker or "antipodal", seed, residual=residual, vlm=vlm,
                                  layout_file=layout_file)  # fmt: skip
         cameras = ("overview",)
     else:
@@ -733,10 +737,8 @@ def bench_run(
     workers: int = typer.Option(1, help="Processes."),
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
     out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
-    placement: list[str] | None = typer.Option(
-        None, help="toss and/or place (conveyor: both by default); place (pedestals)"
-    ),
-    throw: str = typer.Option(RUN_THROW_DEFAULT, help=THROW_HELP),
+    placement: list[str] | None = typer.Option(None, help="toss and/or place (both by default)"),
+    throw: str = typer.Option(RUN_THROW_DEFAULT, help=RUN_THROW_HELP),
     minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
@@ -765,8 +767,8 @@ def bench_run(
         )
     layout_file = None if config is None else str(config)
     if station == "pedestals":
-        placement = placement or ["place"]
-        cfg = PedestalsRunConfig(minutes=minutes, classifier=classifier, masks=masks,
+        placement = placement or ["toss", "place"]
+        cfg = PedestalsRunConfig(throw=throw, minutes=minutes, classifier=classifier, masks=masks,
                                  picker=picker or "antipodal", layout_file=layout_file)  # fmt: skip
     else:
         placement = placement or ["toss", "place"]

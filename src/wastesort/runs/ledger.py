@@ -47,6 +47,9 @@ class Lot:
     t_release: float | None = None
     landed_in: str | None = None  # the sorting bin site it rests in
     p_rest_W: list[float] | None = None  # where a released item came to rest
+    # In plan view, from the centre of its target's opening to where it first came down
+    # through the rim's height (None if it never did).
+    landing_error_m: float | None = None
     fate: str | None = None
     t_fate: float | None = None
 
@@ -79,6 +82,7 @@ class ConveyorFlow:
     leave, an item is in play on the belt, and a lot with a fate goes back to the pool."""
 
     off_support = "off_belt"
+    fallback_bin = None  # an item with no sorting bin rides to the end: its fate is `residual`
 
     def __init__(self, station):
         self.st = station
@@ -120,6 +124,7 @@ class PedestalFlow:
 
     off_support = "off_pedestal"
     belt_slow_s = 0.0
+    fallback_bin = "residual"  # an item of a material with no bin here belongs in the collection
 
     def __init__(self, station):
         self.st = station
@@ -159,6 +164,7 @@ class Ledger:
         self.lots: list[Lot] = []
         self.current: dict[int, Lot] = {}  # item id → its lot now in play
         self.loose: list[Lot] = []  # released or dropped, not yet at rest
+        self._last_p: dict[int, np.ndarray] = {}  # lot → where it was at the last watch
         self._sweeps = 0
         catch = getattr(station, "catch_bin", None)
         self.sorting_bins = [b for b in station.scene.bins if b is not catch]
@@ -174,7 +180,10 @@ class Ledger:
         sc = self.st.scene
         for t, item in self.flow.arrivals():
             it = sc.items[item]
-            lot = Lot(len(self.lots), item, it.kind, it.bin.value, t)
+            belongs = it.bin.value
+            if self.flow.fallback_bin is not None and belongs not in self.bin_names:
+                belongs = self.flow.fallback_bin
+            lot = Lot(len(self.lots), item, it.kind, belongs, t)
             self.lots.append(lot)
             self.current[item] = lot
         for t, item in self.flow.departures():
@@ -229,6 +238,8 @@ class Ledger:
             resting = sc.item_speed(lot.item) < REST_SPEED
             site = next((b for b in self.sorting_bins if b.contains(m, d, p)), None)
             in_play = flow.in_play(p)
+            if lot.t_release is not None and lot.landing_error_m is None:
+                self._landing(lot, p)
             if lot.t_release is None:  # dropped: back in play if it fell on the support
                 if in_play and resting:
                     self.loose.remove(lot)
@@ -240,6 +251,24 @@ class Ledger:
                 self._final(lot, "sorted" if site.bin.value == lot.bin else "wrong_bin", d.time)
             elif resting and not in_play or d.time - lot.t_release > FLIGHT_MOST_S:
                 self._final(lot, "missed", d.time)
+
+    def _landing(self, lot: Lot, p: np.ndarray) -> None:
+        """The lot's landing error once it comes down through its target's rim height (between
+        two watches, taken on the line between them)."""
+        site = next((b for b in self.sorting_bins if b.name == lot.target), None)
+        prev = self._last_p.get(lot.lot)
+        self._last_p[lot.lot] = p.copy()
+        if site is None or prev is None:
+            return
+        d = self.st.scene.data
+        body = self.st.scene.model.body(site.body).id
+        p_B, rim_z = d.xpos[body], float(d.xpos[body][2] + site.size[2])
+        if prev[2] >= rim_z > p[2]:
+            at = prev + (prev[2] - rim_z) / (prev[2] - p[2]) * (p - prev)
+            lot.landing_error_m = round(float(np.hypot(*(at - p_B)[:2])), 4)
+
+    def landing_errors(self) -> list[float]:
+        return [lot.landing_error_m for lot in self.lots if lot.landing_error_m is not None]
 
     def _final(self, lot: Lot, fate: str, t: float) -> None:
         lot.fate, lot.t_fate = fate, float(t)

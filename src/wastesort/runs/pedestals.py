@@ -30,9 +30,14 @@ from wastesort.grasp.planners import plan
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
-from wastesort.skills.pick import follow, pick
+from wastesort.skills.arc_throw import ArcGrid, arc_toss, arcs_for
+from wastesort.skills.keyframe_throw import keyframe_toss
+from wastesort.skills.pick import ToolMoves, follow, pick
 from wastesort.skills.place import place
 from wastesort.skills.throw import bin_target
+from wastesort.stations.stage import start_state
+from wastesort.toss.release import TossLimits
+from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
@@ -40,7 +45,23 @@ from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number
 from .report import RunResult, run_result, summarize
 from .settings import check_choices, check_length
 
-PLACEMENTS = ("place",)
+PLACEMENTS = ("toss", "place")  # throw into the bin of its material, or put into the collection
+THROWS = ("arc", "keyframes")  # our release-state arc, or DrakeSort's keyframed line
+# The iiwa's arc throws: release points about the base over the pedestals' height, the release
+# speed shared over its seven joints, the tool free to pitch (see ArcGrid).
+ARC_GRID = ArcGrid(
+    bearing_deg=tuple(float(b) for b in range(-180, 180, 15)),
+    radius_m=(0.45, 0.6, 0.75, 0.85),
+    above_work_m=(0.3, 0.5, 0.7),
+    theta_deg=tuple(float(t) for t in range(-10, 61, 5)),
+    max_speed=3.5,
+    spread_rates=True,
+    level_tool=False,
+)
+THROW_LIMITS = TossLimits()
+# The resting item's straight moves in and up: twice the conveyor's tool speed (no belt to keep
+# station with), at the accelerations the conveyor uses.
+PICK_TOOL = ToolMoves(v_max=0.5, a_max=3.0, j_max=30.0)
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("antipodal", "gpd", "center")
 SENSING_CAMERAS = ("top", "side", "left")
@@ -61,7 +82,8 @@ STATE_OF_EVENT = {
 
 @dataclass(frozen=True)
 class PedestalsRunConfig:
-    placement: str = "place"
+    placement: str = "toss"
+    throw: str = "arc"  # with placement toss: THROWS
     minutes: float = 2.0  # simulated; the run also stops at `items`, or when nothing is left
     items: int | None = None  # stop once this many lots have a fate
     classifier: str = "detector"
@@ -76,6 +98,8 @@ class PedestalsRunConfig:
     # New items on the emptied pedestals whenever a look finds nothing to grasp, from a pool of
     # this many, recycled once their lots have a fate; 0: only the three items set at the start.
     stream_pool: int = 12
+    residual: bool = True  # throw each kind as fast as the shipped residual says it flies short
+    toss_slack: float = 0.02  # of the throws within this chance of the best, the one soonest
     vlm: VlmSettings = field(default_factory=VlmSettings)
     layout_file: str | None = None  # TOML or YAML of pedestal layout fields, as `render` takes
 
@@ -88,6 +112,7 @@ class PedestalsRunConfig:
         check_choices(
             (
                 ("placement", self.placement, PLACEMENTS),
+                ("throw", self.throw, THROWS),
                 ("classifier", self.classifier, CLASSIFIERS),
                 ("masks", self.masks, ("model", "truth")),
                 ("picker", self.picker, PICKERS),
@@ -120,6 +145,10 @@ class PedestalsRun:
         self.hand = robotiq_2f85()
         collect = next(b for b in st.scene.bins if b.name == "bin_collect")
         self.collect, self.collect_target = collect, bin_target(st, collect)
+        # The throw bins by the label they take; a label with none goes to the collection bin.
+        self.sites = {b.bin.value: b for b in st.scene.bins if b is not collect}
+        self.targets = {k: bin_target(st, b) for k, b in self.sites.items()}
+        self.residual = load_residual() if cfg.residual else TossResidual()
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
         self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it
@@ -166,7 +195,9 @@ class PedestalsRun:
         if lot is not None:
             lot.grasps += 1
         self.log.add(self.d.time, "reach", lot=lot_number(lot), label=target.bin.value)
-        out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.2)
+        out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.1,
+                   speed_fraction=self.cfg.speed_fraction, tool=PICK_TOOL,
+                   settle_s=0.05)  # fmt: skip
         if not out.holds:
             self.log.add(self.d.time, "grasp_failed", lot=lot_number(lot),
                          reason=out.reason or "nothing held")  # fmt: skip
@@ -182,22 +213,44 @@ class PedestalsRun:
             lot = self.ledger.lot_of(item) if item >= 0 else None
         self.log.add(self.d.time, "grasped", lot=lot_number(lot), label=target.object.kind,
                      bin=target.bin.value)  # fmt: skip
-        res = place(self.st, None if item < 0 else int(sc.item_body[item]), self.collect_target,
-                    above_m=0.12, speed_fraction=self.cfg.speed_fraction)  # fmt: skip
-        if not res.placed or not res.held_at_open:
+        site, held_at_open, reason = self.put_away(item, target.bin.value, target.object.kind)
+        if site is None or not held_at_open:
             self.log.add(self.d.time, "dropped", lot=lot_number(lot),
-                         reason=res.reason or "slipped before the release")  # fmt: skip
+                         reason=reason or "slipped before the release")  # fmt: skip
             self.st.drive.gripper.open(self.d)
             self.stats["dropped"] += 1
             if lot is not None:
                 self.ledger.dropped(lot)
         else:
             self.stats["released"] += 1
-            self.log.add(self.d.time, "released", lot=lot_number(lot), target=self.collect.name)
+            self.log.add(self.d.time, "released", lot=lot_number(lot), target=site.name)
             if lot is not None:
-                self.ledger.released(lot, self.collect.name, target.bin.value)
+                self.ledger.released(lot, site.name, target.bin.value)
         self.back_to_ready(after_release=True)
         return True
+
+    def put_away(self, item: int, label: str, kind: str | None):
+        """Throw the held item into the bin of `label`, or place it into the collection bin
+        (placing, a label with no throw bin, or no throw the arm can run from here): (the bin
+        it was let go over, or None; whether the pads held it when they opened; why not)."""
+        st, cfg = self.st, self.cfg
+        body = None if item < 0 else int(st.scene.item_body[item])
+        if cfg.placement == "toss" and label in self.sites:
+            target = self.targets[label]
+            if cfg.throw == "arc":
+                plans = arcs_for(st, target, self.residual.ratio(kind), cfg.speed_fraction,
+                                 ARC_GRID, THROW_LIMITS)  # fmt: skip
+                res, used = arc_toss(st, item if item >= 0 else None, plans, float(target.p_W[2]),
+                                     THROW_LIMITS, watch_s=0.0, speed_fraction=cfg.speed_fraction,
+                                     nearest_within=cfg.toss_slack, ride_out=False)  # fmt: skip
+            else:
+                res, used = keyframe_toss(st, item if item >= 0 else None, target,
+                                          cfg.speed_fraction, THROW_LIMITS)  # fmt: skip
+            if used is not None:
+                return self.sites[label], res.held_at_open, res.reason
+            self.log.add(self.d.time, "place_instead", reason=res.reason)
+        res = place(st, body, self.collect_target, above_m=0.12, speed_fraction=cfg.speed_fraction)
+        return (self.collect if res.placed else None), res.held_at_open, res.reason
 
     def restock(self) -> bool:
         """The station's stream sets new items on the emptied pedestals and they settle; False
@@ -214,8 +267,10 @@ class PedestalsRun:
         there within READY_WITHIN_S, or meets a torque limit on the way, counts as unstable."""
         drive, d = self.st.drive, self.d
         t0, clipped0 = d.time, drive.servo.demand.clipped_s
-        q, q_ready = drive.state.q(d), np.asarray(self.st.layout.arm_ready, float)
-        move = plan_joint_move(q, q_ready, drive.limits_for(q, q_ready), self.cfg.speed_fraction)
+        q, qd, qdd = start_state(drive, d)  # a throw hands over its arm still braking
+        q_ready = np.asarray(self.st.layout.arm_ready, float)
+        move = plan_joint_move(q, q_ready, drive.limits_for(q, q_ready), self.cfg.speed_fraction,
+                               qd_start=qd, qdd_start=qdd)  # fmt: skip
         if move.ok:
             follow(self.st, move, settle_s=0.1)
         at_ready = bool(np.abs(drive.state.q(d) - q_ready).max() < 0.02)
@@ -230,7 +285,8 @@ class PedestalsRun:
         self.eyes.close()
         self.log.close()
         cfg, lots = self.cfg, self.ledger.lots
-        settings = {"placement": cfg.placement, "throw": None, "classifier": cfg.classifier,
+        throw = cfg.throw if cfg.placement == "toss" else None
+        settings = {"placement": cfg.placement, "throw": throw, "classifier": cfg.classifier,
                     "picker": cfg.picker, "masks": cfg.masks, "seed": cfg.seed}  # fmt: skip
         held = self.stats["grasps_succeeded"]
         released, in_target = self.ledger.released_lots(), self.ledger.landed_in_target()
@@ -240,7 +296,7 @@ class PedestalsRun:
             # S1 and S2 as DrakeSort counts them: held until the release, then in the target.
             "s1_retention": fraction(self.stats["released"], held),
             "s2_in_target": fraction(in_target, len(released)),
-            "landing_error_m_median": None,  # placed, not thrown
+            "landing_error_m_median": _median(self.ledger.landing_errors()),
             "unstable_after_release": self.stats["unstable_after_release"],
         }
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
@@ -249,6 +305,10 @@ class PedestalsRun:
         summary |= self.eyes.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                           STATE_OF_EVENT, "look")  # fmt: skip
+
+
+def _median(values: list[float]) -> float | None:
+    return round(float(np.median(values)), 4) if values else None
 
 
 def run(cfg: PedestalsRunConfig, model: Path | None = None, out_dir: Path | None = None,

@@ -13,8 +13,9 @@ that the item falls out of the open pads before they catch up with it. The relea
 on the way, not at the end of a second move; and the run's next move takes over the braking arm
 instead of waiting for it to stop (`ride_out=False`).
 
-Release points are searched once per bin over a grid of bearings, radii and heights around the
-base, each with the elevations θ ballistics allows; a point is kept where the arm can reach it
+Release points are searched once per bin over a grid of bearings and radii about the base and
+heights above the station's work surface (the belt, the pedestals), each with the elevations θ
+ballistics allows; a point is kept where the arm can reach it
 pointing down and reach the release speed within its joint limits from the ready pose. They are
 ranked by the chance of a hit under the release noise, then by the time to the release, the
 stop, and back to the ready pose; the run takes, of those about as likely as the best, the one
@@ -26,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import linprog
 
 from wastesort.motion.cartesian import tcp_jacobian
 from wastesort.motion.trajectory import JointTrajectory, QuinticSegment, plan_joint_move, plan_stop
@@ -49,16 +51,24 @@ SPEED_MARGIN = 0.9  # of the joint speed limits at search: the run's own heading
 
 @dataclass(frozen=True)
 class ArcGrid:
-    """Release points around the base (bearing in W, radius, height above the belt) and the
-    elevations tried at each."""
+    """Release points around the base (bearing in W, radius, height above the station's work
+    surface) and the elevations tried at each."""
 
     bearing_deg: tuple[float, ...] = tuple(float(b) for b in range(-180, 180, 10))
     radius_m: tuple[float, ...] = (0.4, 0.5, 0.6)
-    above_belt_m: tuple[float, ...] = (0.17, 0.3, 0.45)
+    above_work_m: tuple[float, ...] = (0.17, 0.3, 0.45)
     theta_deg: tuple[float, ...] = tuple(float(t) for t in range(-10, 61, 5))
     # Faster, items fly off the drag-free arc by more than the residual corrects: an aerosol
     # can thrown at 2.2 m/s came down 0.39 m wide of the metal bin, in the plastic one.
     max_speed: float = 1.5
+    # Share the release velocity out over the joints so that the one nearest its limit is as far
+    # from it as can be (a small linear programme), not the least-norm rates: a redundant arm
+    # then reaches release speeds the least-norm rates put beyond one joint's limit.
+    spread_rates: bool = False
+    # Hold the tool pointing down at the release (it turns about the vertical only), or let it
+    # pitch and roll as the rates that reach the speed turn it: the iiwa's wrist adds the speed
+    # a throw of 1.5 m asks, which it cannot give while holding the tool level.
+    level_tool: bool = True
 
 
 @dataclass(frozen=True)
@@ -71,6 +81,10 @@ class ArcPlan:
     v_flight_W: np.ndarray
     hit_probability: float
     flight_ratio: float = 1.0
+    spread_rates: bool = False  # the grid's way of sharing the release speed over the joints
+    level_tool: bool = True  # and whether the tool turns about the vertical only at the release
+    R_WT_release: np.ndarray | None = None  # the tool's orientation the search found, if not level
+    q_release: np.ndarray | None = None  # and the joints it found there: the IK's first seed
 
     @property
     def v_release_W(self) -> np.ndarray:
@@ -86,24 +100,41 @@ class ArcPlan:
         return self.v_release_W / self.speed
 
 
-def release_rates(ik, q: np.ndarray, v_W: np.ndarray) -> np.ndarray:
-    """q̇ that moves the TCP at v_W and turns it about the vertical only; least norm."""
-    J = tcp_jacobian(ik, q)[:5]  # linear, then the angular x and y rows
-    return np.linalg.lstsq(J, np.r_[v_W, 0.0, 0.0], rcond=None)[0]
+def release_rates(ik, q: np.ndarray, v_W: np.ndarray, v_max=None, level_tool: bool = True):
+    """q̇ that moves the TCP at v_W (and, `level_tool`, turns it about the vertical only): the
+    least-norm rates, or with `v_max` those whose largest share of its joint's limit,
+    max |q̇_i| / v_max_i, is least (None if J q̇ = v has no solution)."""
+    rows = 5 if level_tool else 3
+    J = tcp_jacobian(ik, q)[:rows]  # linear, then the angular x and y rows
+    b = np.r_[v_W, 0.0, 0.0][:rows]
+    if v_max is None:
+        return np.linalg.lstsq(J, b, rcond=None)[0]
+    # Variables (q̇, t): minimise t with J q̇ = b and −t v_max ≤ q̇ ≤ t v_max.
+    n, w = J.shape[1], np.asarray(v_max, float)
+    A_ub = np.block([[np.eye(n), -w[:, None]], [-np.eye(n), -w[:, None]]])
+    got = linprog(np.r_[np.zeros(n), 1.0], A_ub=A_ub, b_ub=np.zeros(2 * n),
+                  A_eq=np.c_[J, np.zeros(rows)], b_eq=b, bounds=[(None, None)] * n + [(0, None)],
+                  method="highs")  # fmt: skip
+    return got.x[:n] if got.status == 0 else None
 
 
 def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarray):
     """(q_R, q̇_R) for `plan` from q0, the tool's heading nearest the one the base's turn brings
     it to, within the speed limits `v_max`; or why not."""
     X_now = drive.ik.fk(q0)
-    R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_release_W)
+    R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_release_W, drive.p_W_base)
     reason = "release point unreachable"
-    for R in toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0)):
-        ik = solve_in_branch(drive, tool_pose(plan.p_release_W, R), q0, q_ready)
+    headings = toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0))
+    if plan.R_WT_release is not None:  # the tool turns anyway: first what the search checked
+        headings = [plan.R_WT_release, *headings]
+    for R in headings:
+        seed = q0 if plan.q_release is None else plan.q_release  # the rates the search checked
+        ik = solve_in_branch(drive, tool_pose(plan.p_release_W, R), seed, q_ready)
         if ik is None:
             continue
-        qd = release_rates(drive.ik, ik.q, plan.v_release_W)
-        if np.all(np.abs(qd) <= v_max):
+        qd = release_rates(drive.ik, ik.q, plan.v_release_W,
+                           v_max if plan.spread_rates else None, plan.level_tool)  # fmt: skip
+        if qd is not None and np.all(np.abs(qd) <= v_max):
             return ik.q, qd
         reason = "release speed beyond the joint speed limits"
     return reason
@@ -145,12 +176,14 @@ def plan_bin_arcs(
     q_ready = np.asarray(station.layout.arm_ready, float)
     v_max = SPEED_MARGIN * np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
     X_ready = drive.ik.fk(q_ready)
+    p_base = np.asarray(drive.p_W_base, float)
     ranked = []
     for b in np.radians(grid.bearing_deg):
         for r in grid.radius_m:
-            for dz in grid.above_belt_m:
-                p_R = np.array([r * np.cos(b), r * np.sin(b), station.belt.top_z + dz])
-                R = base_turned(X_ready[:3, :3], X_ready[:3, 3], p_R)
+            for dz in grid.above_work_m:
+                p_R = np.array([p_base[0] + r * np.cos(b), p_base[1] + r * np.sin(b),
+                                station.work_surface_z + dz])  # fmt: skip
+                R = base_turned(X_ready[:3, :3], X_ready[:3, 3], p_R, p_base)
                 ik = solve_in_branch(drive, tool_pose(p_R, R), q_ready, q_ready)
                 if ik is None:
                     continue
@@ -158,8 +191,9 @@ def plan_bin_arcs(
                     v_fly = release_velocity(p_R, target.p_W, theta)
                     if v_fly is None or np.linalg.norm(v_fly) > grid.max_speed:
                         continue
-                    qd = release_rates(drive.ik, ik.q, v_fly)
-                    if np.any(np.abs(qd) > v_max):
+                    v_cap = v_max if grid.spread_rates else None
+                    qd = release_rates(drive.ik, ik.q, v_fly, v_cap, grid.level_tool)
+                    if qd is None or np.any(np.abs(qd) > v_max):
                         continue
                     t = _round_trip_s(drive, q_ready, ik.q, qd, limits, speed_fraction)
                     if t is None:
@@ -167,7 +201,11 @@ def plan_bin_arcs(
                     p_hit = hit_probability(
                         p_R, v_fly, target.p_W, target.yaw, target.half_opening, noise
                     )
-                    ranked.append(((-round(p_hit, 3), t), ArcPlan(float(theta), p_R, v_fly, p_hit)))
+                    plan = ArcPlan(float(theta), p_R, v_fly, p_hit, spread_rates=grid.spread_rates,
+                                   level_tool=grid.level_tool,
+                                   R_WT_release=None if grid.level_tool else R,
+                                   q_release=None if grid.level_tool else ik.q)  # fmt: skip
+                    ranked.append(((-round(p_hit, 3), t), plan))
     ranked.sort(key=lambda x: x[0])
     return [plan for _, plan in ranked[:keep]]
 
@@ -188,14 +226,23 @@ _BOOK: dict[tuple, list[ArcPlan]] = {}  # per process: arcs found for each bin a
 
 
 def arcs_for(
-    station, target: BinTarget, flight_ratio: float = 1.0, speed_fraction: float = SPEED_FRACTION
+    station,
+    target: BinTarget,
+    flight_ratio: float = 1.0,
+    speed_fraction: float = SPEED_FRACTION,
+    grid: ArcGrid = ArcGrid(),
+    limits: TossLimits | None = None,
 ) -> list[ArcPlan]:
     """The bin's arc throws for items flying at `flight_ratio` of the commanded speed, the arm at
-    `speed_fraction`; searched once per process for each bin and fraction."""
-    key = (station.layout.belt_top_z, *np.round(target.p_W, 4), speed_fraction)
+    `speed_fraction` (`limits`: the station's `toss_limits` if None); searched once per process
+    for each arm, work surface, bin, fraction and grid."""
+    key = (station.drive.unit.robot, *np.round(station.drive.p_W_base, 4),
+           round(station.work_surface_z, 4), *np.round(target.p_W, 4), speed_fraction,
+           grid)  # fmt: skip
     if key not in _BOOK:
+        limits = toss_limits(station) if limits is None else limits
         _BOOK[key] = plan_bin_arcs(
-            station, target, toss_limits(station), ReleaseNoise(), speed_fraction=speed_fraction
+            station, target, limits, ReleaseNoise(), grid, speed_fraction=speed_fraction
         )
     return [replace(p, flight_ratio=flight_ratio) for p in _BOOK[key]]
 

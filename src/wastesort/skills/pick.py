@@ -63,13 +63,15 @@ def flipped(X_WG: np.ndarray) -> np.ndarray:
     return X
 
 
-def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06)) -> PlanResult:
+def _line(station, p_goal_W: np.ndarray, speeds=(0.25, 0.12, 0.06), a_max=1.5, j_max=15.0
+          ) -> PlanResult:  # fmt: skip
     """move_L to p_goal_W at the first tool speed whose joint motion stays within the limits
     (near a wrist singularity a line needs fast joints unless the tool slows down)."""
     drive, d = station.drive, station.scene.data
     X = drive.state.X_WG(d)
     for v in speeds:
-        line = plan_line(X[:3, 3], p_goal_W, X[:3, :3], X[:3, :3], v_max=v, a_max=1.5, j_max=15.0)
+        line = plan_line(X[:3, 3], p_goal_W, X[:3, :3], X[:3, :3], v_max=v, a_max=a_max,
+                         j_max=j_max)  # fmt: skip
         plan = line_in_joint_space(drive.ik, line, drive.state.q(d))
         if plan.ok:
             break
@@ -123,27 +125,40 @@ def pick(
     force_n: float = 3.0,
     lift_m: float = 0.10,
     hold_s: float = 2.0,
+    speed_fraction: float = SPEED_FRACTION,
+    tool: ToolMoves | None = None,
+    close_s: float = 0.8,
+    settle_s: float = 0.2,
 ) -> PickOutcome:
+    """Pick a resting item: joint move to the pre-grasp, straight in, close, lift `lift_m`, and
+    hold `hold_s` (a slipping item shows in the gripper's reading). With `tool` the moves
+    in and up go at its speeds and the lift starts as soon as the pads grip (at most `close_s`);
+    without, at the slowest speeds `_line` tries first and after the full `close_s`."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     best = pre_grasp(drive, hand, grasp.X_WG, q0)
     if best is None:
         return PickOutcome(False, None, UNREACHABLE)
     X, ik = best
-    move = plan_joint_move(q0, ik.q, drive.limits_for(q0, ik.q), SPEED_FRACTION)
+    move = plan_joint_move(q0, ik.q, drive.limits_for(q0, ik.q), speed_fraction)
     if not move.ok:
         return PickOutcome(False, None, move.reason)
-    follow(station, move)
-    approach = _line(station, X[:3, 3])
+    follow(station, move, settle_s)
+    line = {} if tool is None else {"speeds": (tool.v_max, tool.v_max / 2, tool.v_max / 4),
+                                    "a_max": tool.a_max, "j_max": tool.j_max}  # fmt: skip
+    approach = _line(station, X[:3, 3], **line)
     if not approach.ok:
         return PickOutcome(False, None, approach.reason)
-    follow(station, approach)
+    follow(station, approach, settle_s)
     drive.gripper.close(force_n)
-    run_for(station, 0.8)
-    lift = _line(station, drive.state.X_WG(d)[:3, 3] + [0.0, 0.0, lift_m])
+    if tool is None:
+        run_for(station, close_s)
+    else:
+        run_until(station, lambda: drive.gripper.holds(d, GRIP_READY * force_n), close_s)
+    lift = _line(station, drive.state.X_WG(d)[:3, 3] + [0.0, 0.0, lift_m], **line)
     if not lift.ok:
         return PickOutcome(True, None, lift.reason)
-    follow(station, lift)
+    follow(station, lift, settle_s)
     run_for(station, hold_s)
     return _outcome(drive, d)
 

@@ -131,6 +131,11 @@ class ConveyorStation:
         return station
 
     @property
+    def work_surface_z(self) -> float:
+        """The height items are picked from: the belt's top."""
+        return self.belt.top_z
+
+    @property
     def upstream_x(self) -> float:
         return -self.layout.belt_length / 2 + 0.2
 

@@ -107,6 +107,11 @@ class PedestalsStation:
         station.run(0.5)
         return station
 
+    @property
+    def work_surface_z(self) -> float:
+        """The height items are picked from: the pedestals' tops."""
+        return float(self.pedestal_tops_W[:, 2].max())
+
     def on_pedestal(self, p_W: np.ndarray) -> int | None:
         """The pedestal whose top `p_W` stands on (within its footprint, above its top), if any."""
         half = np.asarray(self.layout.pedestal_size[:2]) / 2

@@ -146,11 +146,13 @@ class ConveyorLayout:
 
 
 def _pedestal_throw_bins() -> list[BinPlacement]:
-    # Targets in DrakeSort's Table I range (≤ 2 m): forward and to either side.
+    # 1.3 m from the arm's base, forward and to either side, beyond the pedestals and the
+    # collection bin: within what the iiwa 14 throws at its datasheet joint speeds. DrakeSort's
+    # Table I goes to 2 m; `bench throw-grid` measures how far our throws get there.
     return [
-        BinPlacement("paper", 1.5, 0.8, size=(0.5, 0.5, 0.3)),
-        BinPlacement("metal", 1.8, 0.0, size=(0.5, 0.5, 0.3)),
-        BinPlacement("plastic", 1.5, -0.8, size=(0.5, 0.5, 0.3)),
+        BinPlacement("paper", 0.72, 0.92, size=(0.5, 0.5, 0.3)),
+        BinPlacement("metal", 1.1, 0.0, size=(0.5, 0.5, 0.3)),
+        BinPlacement("plastic", 0.72, -0.92, size=(0.5, 0.5, 0.3)),
     ]
 
 
