@@ -254,3 +254,26 @@ def test_toss_headings_keep_the_pads_level_and_turn_the_wrist_least():
     R_ref = base_turned(R_now, [0.0, 0.5, 0.0], [0.5, 0.0, 0.0])
     assert np.allclose(R_ref[:, 1], -across, atol=1e-9)  # a clockwise quarter turn
     assert np.allclose(toss_rotations(u, R_ref, (0.0, 1.0, 0.0))[0], R_ref, atol=1e-9)
+
+
+def test_spread_release_rates_reach_the_velocity_with_the_busiest_joint_least_busy():
+    from wastesort import stations
+    from wastesort.motion.cartesian import tcp_jacobian
+    from wastesort.skills.arc_throw import release_rates
+    from wastesort.world.config_file import station_layout
+
+    st = stations.build("pedestals", station_layout("pedestals"), 0)
+    ik, q = st.drive.ik, np.asarray(st.layout.arm_ready, float)
+    v_max = np.asarray(st.drive.servo.limits.v_max)
+    v = np.array([1.5, 0.8, 1.2])
+    J = tcp_jacobian(ik, q)
+    for level in (True, False):
+        rows = 5 if level else 3
+        least = release_rates(ik, q, v, None, level)
+        spread = release_rates(ik, q, v, v_max, level)
+        np.testing.assert_allclose(J[:rows] @ spread, np.r_[v, 0, 0][:rows], atol=1e-6)
+        share = lambda qd: np.max(np.abs(qd) / v_max)  # noqa: E731
+        assert share(spread) <= share(least) + 1e-9
+    # The seven-joint arm reaches more with the tool free to pitch than held level.
+    free, level = (release_rates(ik, q, v, v_max, lv) for lv in (False, True))
+    assert share(free) < share(level)

@@ -451,6 +451,9 @@ def run_station(
     ),
     throw: str = typer.Option(RUN_THROW_DEFAULT, help=RUN_THROW_HELP),
     items: int | None = typer.Option(None, help="Stop once this many items have a fate."),
+    stream_pool: int = typer.Option(
+        12, help="Pedestals: items kept to set on emptied pedestals; 0: only the first three."
+    ),
     minutes: float = typer.Option(2.0, help="Simulated minutes (the run stops at the first)."),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
@@ -497,8 +500,8 @@ def run_station(
 
         placement = placement or "toss"
         cfg = PedestalsRunConfig(placement, throw, minutes, items, classifier, masks,
-                                 picker or "antipodal", seed, residual=residual, vlm=vlm,
-                                 layout_file=layout_file)  # fmt: skip
+                                 picker or "antipodal", seed, stream_pool=stream_pool,
+                                 residual=residual, vlm=vlm, layout_file=layout_file)  # fmt: skip
         cameras = ("overview",)
     else:
         from wastesort.runs.conveyor import RunConfig, run
@@ -676,6 +679,59 @@ def bench_toss(
     report(result, as_json, f"tosses ({trials} trials)")
 
 
+@bench_app.command("throw-grid")
+@user_errors
+def bench_throw_grid(
+    throw: str = typer.Option("arc", help="arc (ours) | keyframes (DrakeSort's)"),
+    trials: int = typer.Option(3, help="Throws per target, the kinds taken in turn."),
+    kind: list[str] | None = typer.Option(
+        None, help="Item kinds (default: cardboard_box, drink_carton, food_can, for the paper's "
+        "cracker box, sugar box and soup can)."
+    ),
+    seed: int = typer.Option(9500),
+    target: list[int] | None = typer.Option(
+        None, help="Rows of Table I to throw at, 0–19 (default: all 20)."
+    ),
+    residual: bool = typer.Option(
+        True, help="arc: correct each kind's speed by models/toss_residual_iiwa14.json."
+    ),
+    workers: int = typer.Option(1, help="Processes running trials in parallel."),
+    out: Path | None = typer.Option(
+        None, help="Folder for throw_grid.jsonl (input of fit-toss-residual) and throw_grid.png."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """DrakeSort's Table I on the iiwa: S1, S2 and landing error at its 20 targets."""
+    from wastesort.bench.throw_grid import STAND_INS, ThrowGridBench, run
+
+    cfg = ThrowGridBench(throw, trials, tuple(kind or STAND_INS), seed, residual,
+                         targets=tuple(target) if target else None)  # fmt: skip
+    cfg.validate()
+    if out is not None and out.exists() and not out.is_dir():
+        raise ConfigError("out", f"{out} is a file, not a folder")
+    result = with_bar("throws", len(cfg.cells()) * trials, lambda a: run(cfg, a, workers, out))
+    if as_json:
+        print(json.dumps(result))
+        return
+    cells = result.pop("cells")
+    report(result, False, f"throw-grid, {throw} ({trials} per target)")
+    table = Table("target", "x", "y", "S1", "S2", "landing error (m)", "not thrown")
+    if throw == "keyframes":
+        for col in ("opt_dist", "opt_lift", "v_throw", "T_swing", "paper's (dist, lift, v, T)"):
+            table.add_column(col)
+    for c in cells:
+        err = c["landing_error_m_median"]
+        share = ["–" if c[k] is None else f"{c[k]:.2f}" for k in ("s1", "s2")]
+        row = [c["direction"], f"{c['x']:g}", f"{c['y']:g}", *share,
+               "–" if err is None else f"{err:.3f}", "; ".join(c["not_thrown"])]  # fmt: skip
+        if throw == "keyframes":
+            p = c["paper"]
+            row += [str(c.get(k, "–")) for k in ("opt_dist", "opt_lift", "v_throw", "t_swing")]
+            row.append(f"{p['opt_dist']}, {p['opt_lift']}, {p['v_throw']}, {p['t_swing']}")
+        table.add_row(*row)
+    console.print(table)
+
+
 @app.command("toss-sweep")
 @user_errors
 def toss_sweep(
@@ -706,7 +762,9 @@ def toss_sweep(
 @app.command("fit-toss-residual")
 @user_errors
 def fit_toss_residual(
-    data: Path = typer.Option(..., help="JSONL from `wastesort bench toss --out`."),
+    data: Path = typer.Option(
+        ..., help="JSONL from `wastesort bench toss --out` or `bench throw-grid --out`."
+    ),
     out: Path = typer.Option(Path("models/toss_residual.json"), help="Table to write."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -740,6 +798,10 @@ def bench_run(
     placement: list[str] | None = typer.Option(None, help="toss and/or place (both by default)"),
     throw: str = typer.Option(RUN_THROW_DEFAULT, help=RUN_THROW_HELP),
     minutes: float = typer.Option(2.0, help="Simulated minutes per episode."),
+    items: int | None = typer.Option(None, help="Each episode stops once this many have a fate."),
+    stream_pool: int = typer.Option(
+        12, help="Pedestals: items kept to set on emptied pedestals; 0: only the first three."
+    ),
     belt_speed: float = typer.Option(0.2, help="m/s"),
     feed_rate: float = typer.Option(1.0, help="Items per second onto the belt."),
     masks: str = typer.Option("model", help="model | truth"),
@@ -768,12 +830,14 @@ def bench_run(
     layout_file = None if config is None else str(config)
     if station == "pedestals":
         placement = placement or ["toss", "place"]
-        cfg = PedestalsRunConfig(throw=throw, minutes=minutes, classifier=classifier, masks=masks,
-                                 picker=picker or "antipodal", layout_file=layout_file)  # fmt: skip
+        cfg = PedestalsRunConfig(throw=throw, minutes=minutes, items=items, classifier=classifier,
+                                 masks=masks, picker=picker or "antipodal",
+                                 stream_pool=stream_pool, layout_file=layout_file)  # fmt: skip
     else:
         placement = placement or ["toss", "place"]
         cfg = RunConfig(
-            minutes=minutes, belt_speed=belt_speed, feed_rate=feed_rate, classifier=classifier,
+            minutes=minutes, items=items, belt_speed=belt_speed, feed_rate=feed_rate,
+            classifier=classifier,
             masks=masks, picker=picker or "center", schedule=schedule,
             item_velocity=item_velocity, layout_file=layout_file, throw=throw,
         )  # fmt: skip

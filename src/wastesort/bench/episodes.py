@@ -136,7 +136,9 @@ def mean_ci95(values: list[float]) -> dict:
 def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
     cfg = bench.run
     out: dict = {"station": _loop(cfg).__name__.rsplit(".", 1)[-1], "episodes": bench.episodes,
-                 "seed": bench.seed, "minutes": cfg.minutes, "masks": cfg.masks,
+                 "seed": bench.seed, "minutes": cfg.minutes, "items": cfg.items,
+                 "masks": cfg.masks, "classifier": cfg.classifier,
+                 "throw": getattr(cfg, "throw", None),
                  "belt_speed": getattr(cfg, "belt_speed", None),
                  "feed_rate": getattr(cfg, "feed_rate", None),
                  "versions": stack_versions()}  # fmt: skip
@@ -165,6 +167,13 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         hit, n = out[p]["landed_in_target"], out[p]["released"]
         out[p]["toss_accuracy_pooled"] = round(hit / n, 4) if n else None
         out[p]["toss_accuracy_pooled_ci95"] = list(wilson95(hit, n))
+        right = out[p]["landed_correct"]
+        landed = right + out[p]["landed_wrong"] + out[p]["missed_bins"]
+        out[p]["sort_accuracy_pooled"] = round(right / landed, 4) if landed else None
+        out[p]["sort_accuracy_pooled_ci95"] = list(wilson95(right, landed))
+        for k in ("items_total", "unstable_after_release"):  # the pedestals' own counts
+            if mine and k in mine[0]:
+                out[p][k] = int(sum(r[k] for r in mine))
     if "toss" in out and "place" in out:
         t, pl = out["toss"]["sorted_per_hour"]["mean"], out["place"]["sorted_per_hour"]["mean"]
         out["toss_over_place"] = round(t / pl, 3) if t is not None and pl else None

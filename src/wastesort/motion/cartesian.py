@@ -151,6 +151,26 @@ def plan_toss_line(
     return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
 
 
+def plan_release_line(
+    p_start_W, u_W, R_W, v: float, s_open: float, s_end: float, a_max: float, j_max: float
+) -> tuple[LineTrajectory, float]:
+    """A throw's line that ends at speed: from rest at p_start_W along u_W, the tool's
+    orientation held, at v by s_open (the open command goes out), cruising to s_end. Braking
+    is left to the joints (`trajectory.plan_stop`), which stop the arm in far less room than a
+    straight line would. Returns the line and the time it reaches s_open."""
+    p0 = _finite(p_start_W, (3,), "p_start_W")
+    u = _finite(u_W, (3,), "u_W") / np.linalg.norm(u_W)
+    R = _rotation(R_W, "R_W")
+    if not 0 < s_open < s_end:
+        raise ConfigError("s_open", f"need 0 < {s_open} < {s_end}")
+    legs = [
+        _arc_leg((0.0, 0.0), (s_open, v), v, a_max, j_max),
+        _arc_leg((s_open, v), (s_end, v), v, a_max, j_max),
+    ]
+    path = LinePath(p0, p0 + s_end * u, R, R)
+    return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
+
+
 def tcp_jacobian(ik: ArmIK, q: np.ndarray) -> np.ndarray:
     """Jacobian of the TCP in W by central differences of forward kinematics: 3 × n
     translational rows over 3 angular ones."""

@@ -37,7 +37,7 @@ from wastesort.skills.place import place
 from wastesort.skills.throw import bin_target
 from wastesort.stations.stage import start_state
 from wastesort.toss.release import TossLimits
-from wastesort.toss.residual import TossResidual, load_residual
+from wastesort.toss.residual import TossResidual, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
@@ -148,7 +148,8 @@ class PedestalsRun:
         # The throw bins by the label they take; a label with none goes to the collection bin.
         self.sites = {b.bin.value: b for b in st.scene.bins if b is not collect}
         self.targets = {k: bin_target(st, b) for k, b in self.sites.items()}
-        self.residual = load_residual() if cfg.residual else TossResidual()
+        robot = st.drive.unit.robot
+        self.residual = load_residual(residual_path(robot)) if cfg.residual else TossResidual()
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
         self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it

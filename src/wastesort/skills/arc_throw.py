@@ -168,16 +168,19 @@ def plan_bin_arcs(
     grid: ArcGrid = ArcGrid(),
     keep: int = 8,
     speed_fraction: float = SPEED_FRACTION,
+    reach: dict | None = None,
 ) -> list[ArcPlan]:
     """The `keep` best release states for `target` over the grid (see the module's text), the
     arm at `speed_fraction` of its limits. They hold for an item that flies short, thrown faster
-    (`ArcPlan.flight_ratio`), as far as the search's speed margin goes."""
+    (`ArcPlan.flight_ratio`), as far as the search's speed margin goes. `reach`, if given, gets
+    `speed_share`: of the release speeds the grid's points need, the largest part the arm's
+    joint speed limits give (1 or more where some throw is within them)."""
     drive = station.drive
     q_ready = np.asarray(station.layout.arm_ready, float)
     v_max = SPEED_MARGIN * np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
     X_ready = drive.ik.fk(q_ready)
     p_base = np.asarray(drive.p_W_base, float)
-    ranked = []
+    ranked, best_share = [], 0.0
     for b in np.radians(grid.bearing_deg):
         for r in grid.radius_m:
             for dz in grid.above_work_m:
@@ -189,11 +192,15 @@ def plan_bin_arcs(
                     continue
                 for theta in np.radians(grid.theta_deg):
                     v_fly = release_velocity(p_R, target.p_W, theta)
-                    if v_fly is None or np.linalg.norm(v_fly) > grid.max_speed:
+                    if v_fly is None:
                         continue
                     v_cap = v_max if grid.spread_rates else None
                     qd = release_rates(drive.ik, ik.q, v_fly, v_cap, grid.level_tool)
-                    if qd is None or np.any(np.abs(qd) > v_max):
+                    if qd is None:
+                        continue
+                    share = 1.0 / max(float(np.max(np.abs(qd) / v_max)), 1e-9)
+                    best_share = max(best_share, min(share, grid.max_speed / np.linalg.norm(v_fly)))
+                    if np.linalg.norm(v_fly) > grid.max_speed or share < 1.0:
                         continue
                     t = _round_trip_s(drive, q_ready, ik.q, qd, limits, speed_fraction)
                     if t is None:
@@ -207,6 +214,8 @@ def plan_bin_arcs(
                                    q_release=None if grid.level_tool else ik.q)  # fmt: skip
                     ranked.append(((-round(p_hit, 3), t), plan))
     ranked.sort(key=lambda x: x[0])
+    if reach is not None:
+        reach["speed_share"] = round(best_share, 3)
     return [plan for _, plan in ranked[:keep]]
 
 
@@ -223,6 +232,7 @@ def _round_trip_s(drive, q_ready, q_R, qd_R, limits: TossLimits, speed_fraction:
 
 
 _BOOK: dict[tuple, list[ArcPlan]] = {}  # per process: arcs found for each bin and fraction
+_REACH: dict[tuple, dict] = {}  # and what the search found of the arm's speed there
 
 
 def arcs_for(
@@ -236,15 +246,29 @@ def arcs_for(
     """The bin's arc throws for items flying at `flight_ratio` of the commanded speed, the arm at
     `speed_fraction` (`limits`: the station's `toss_limits` if None); searched once per process
     for each arm, work surface, bin, fraction and grid."""
-    key = (station.drive.unit.robot, *np.round(station.drive.p_W_base, 4),
-           round(station.work_surface_z, 4), *np.round(target.p_W, 4), speed_fraction,
-           grid)  # fmt: skip
+    key = _key(station, target, speed_fraction, grid)
     if key not in _BOOK:
         limits = toss_limits(station) if limits is None else limits
-        _BOOK[key] = plan_bin_arcs(
-            station, target, limits, ReleaseNoise(), grid, speed_fraction=speed_fraction
-        )
+        _REACH[key] = {}
+        _BOOK[key] = plan_bin_arcs(station, target, limits, ReleaseNoise(), grid,
+                                   speed_fraction=speed_fraction, reach=_REACH[key])  # fmt: skip
     return [replace(p, flight_ratio=flight_ratio) for p in _BOOK[key]]
+
+
+def why_no_arcs(station, target: BinTarget, speed_fraction: float, grid: ArcGrid) -> str:
+    """Why `arcs_for` found no throw at `target` (after it has searched)."""
+    key = _key(station, target, speed_fraction, grid)
+    share = _REACH.get(key, {}).get("speed_share")
+    if share is None or share >= 1.0:
+        return "no arc throw planned"
+    return (f"beyond the joint speed limits: the grid's release points give at most "
+            f"{share:.2f} of the speed a throw needs")  # fmt: skip
+
+
+def _key(station, target: BinTarget, speed_fraction: float, grid: ArcGrid) -> tuple:
+    return (station.drive.unit.robot, *np.round(station.drive.p_W_base, 4),
+            round(station.work_surface_z, 4), *np.round(target.p_W, 4), speed_fraction,
+            grid)  # fmt: skip
 
 
 def arc_toss(

@@ -22,7 +22,14 @@ from wastesort.errors import WastesortError
 
 from .ballistics import release_speed
 
-DEFAULT_RESIDUAL = Path(__file__).resolve().parents[3] / "models" / "toss_residual.json"
+MODELS = Path(__file__).resolve().parents[3] / "models"
+DEFAULT_RESIDUAL = MODELS / "toss_residual.json"  # the UR5e's, on the conveyor
+
+
+def residual_path(robot: str) -> Path:
+    """The shipped table of an arm: items leave each arm's pads a little differently (the UR5e
+    throws with the tool level, the iiwa with it pitching), so each has its own."""
+    return DEFAULT_RESIDUAL if robot == "ur5e" else MODELS / f"toss_residual_{robot}.json"
 
 
 @dataclass(frozen=True)
