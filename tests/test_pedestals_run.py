@@ -143,3 +143,21 @@ def test_bad_pedestal_run_options_are_one_line_naming_the_field(args, field):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and r.stdout == ""
+
+
+def test_an_item_whose_bin_is_beyond_every_throw_goes_to_the_collection_bin(tmp_path):
+    layout = tmp_path / "far.toml"
+    layout.write_text(
+        'kinds = ["food_can"]\nmax_throw_m = 3.0\n'
+        '[[throw_bins]]\nbin = "metal"\nx = 2.3\ny = 1.2\nsize = [0.5, 0.5, 0.3]\n'
+    )
+    r = run(PedestalsRunConfig("toss", "arc", masks="truth", classifier="oracle", seed=SEED,
+                               items=1, picker="gpd", stream_pool=0,
+                               layout_file=str(layout)))  # fmt: skip
+    instead = [e for e in r.events if e["event"] == "place_instead"]
+    assert instead and instead[0]["reason"].startswith("beyond the joint speed limits")
+    released = [e for e in r.events if e["event"] == "released"]
+    assert released and released[0]["target"] == "bin_collect"
+    lot = next(row for row in r.lots if row["lot"] == released[0]["lot"])
+    # Placed, not sorted: a can belongs in the metal bin the arm could not throw to.
+    assert lot["landed_in"] == "bin_collect" and lot["fate"] == "wrong_bin"

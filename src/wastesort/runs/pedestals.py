@@ -30,7 +30,7 @@ from wastesort.grasp.planners import plan
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
-from wastesort.skills.arc_throw import ArcGrid, arc_toss, arcs_for
+from wastesort.skills.arc_throw import ArcGrid, arc_toss, arcs_for, why_no_arcs
 from wastesort.skills.keyframe_throw import keyframe_toss
 from wastesort.skills.pick import ToolMoves, follow, pick
 from wastesort.skills.place import place
@@ -249,7 +249,10 @@ class PedestalsRun:
                                           cfg.speed_fraction, THROW_LIMITS)  # fmt: skip
             if used is not None:
                 return self.sites[label], res.held_at_open, res.reason
-            self.log.add(self.d.time, "place_instead", reason=res.reason)
+            reason = res.reason
+            if cfg.throw == "arc" and not plans:
+                reason = why_no_arcs(st, target, cfg.speed_fraction, ARC_GRID)
+            self.log.add(self.d.time, "place_instead", reason=reason)
         res = place(st, body, self.collect_target, above_m=0.12, speed_fraction=cfg.speed_fraction)
         return (self.collect if res.placed else None), res.held_at_open, res.reason
 
