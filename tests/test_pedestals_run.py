@@ -161,3 +161,22 @@ def test_an_item_whose_bin_is_beyond_every_throw_goes_to_the_collection_bin(tmp_
     lot = next(row for row in r.lots if row["lot"] == released[0]["lot"])
     # Placed, not sorted: a can belongs in the metal bin the arm could not throw to.
     assert lot["landed_in"] == "bin_collect" and lot["fate"] == "wrong_bin"
+
+
+def test_a_joint_at_its_position_limit_after_a_release_is_seen():
+    import mujoco
+
+    from wastesort.runs.pedestals import PedestalsRun
+
+    r = PedestalsRun(PedestalsRunConfig("toss", masks="truth", classifier="oracle", seed=SEED),
+                     None, None)  # fmt: skip
+    r.at_limit = False  # as from a throw
+    r.st.run(0.05)
+    assert r.at_limit is False  # at rest at ready, every joint well inside its range
+    lim, drive = r.st.drive.servo.limits, r.st.drive
+    r.d.qpos[drive.state.qadr[6]] = lim.q_max[6] - 0.005
+    mujoco.mj_forward(r.st.scene.model, r.d)
+    r.st.step()
+    assert r.at_limit is True
+    r.eyes.close()
+    r.log.close()

@@ -67,6 +67,7 @@ PICKERS = ("antipodal", "gpd", "center")
 SENSING_CAMERAS = ("top", "side", "left")
 SAME_ITEM_M = 0.05  # a new look's object this close to a missed one is that item again
 READY_WITHIN_S = 3.0  # after a release the arm is back at ready within this, or it is unstable
+LIMIT_MARGIN_RAD = 0.01  # a joint this near its position limit after a release: unstable
 # Each state by the event that enters it (the time budget charges the time to the next one).
 STATE_OF_EVENT = {
     "look": "look",  # the three views, the fusion, the labels, the choice of grasp
@@ -154,6 +155,15 @@ class PedestalsRun:
                       "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
         self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it
         self.ledger.keep_up(progress)
+        self.at_limit: bool | None = None  # watching from a release: did a joint reach a limit
+        st.watchers.append(self._watch_limits)
+
+    def _watch_limits(self) -> None:
+        if self.at_limit is False:
+            lim, q = self.st.drive.servo.limits, self.st.drive.state.q(self.d)
+            near = (q < np.asarray(lim.q_min) + LIMIT_MARGIN_RAD) | (
+                q > np.asarray(lim.q_max) - LIMIT_MARGIN_RAD)  # fmt: skip
+            self.at_limit = bool(near.any())
 
     def _tries(self, p_W: np.ndarray) -> int:
         return sum(np.linalg.norm((m - p_W)[:2]) < SAME_ITEM_M for m in self.misses)
@@ -214,6 +224,7 @@ class PedestalsRun:
             lot = self.ledger.lot_of(item) if item >= 0 else None
         self.log.add(self.d.time, "grasped", lot=lot_number(lot), label=target.object.kind,
                      bin=target.bin.value)  # fmt: skip
+        self.at_limit = False  # from the throw's swing through its stop and the way back
         site, held_at_open, reason = self.put_away(item, target.bin.value, target.object.kind)
         if site is None or not held_at_open:
             self.log.add(self.d.time, "dropped", lot=lot_number(lot),
@@ -268,7 +279,8 @@ class PedestalsRun:
 
     def back_to_ready(self, after_release: bool = False) -> None:
         """To the ready pose, out of the cameras' view. After a release, an arm that cannot get
-        there within READY_WITHIN_S, or meets a torque limit on the way, counts as unstable."""
+        there within READY_WITHIN_S, or meets a torque limit or (since the throw began) a
+        position limit on the way, counts as unstable."""
         drive, d = self.st.drive, self.d
         t0, clipped0 = d.time, drive.servo.demand.clipped_s
         q, qd, qdd = start_state(drive, d)  # a throw hands over its arm still braking
@@ -279,8 +291,10 @@ class PedestalsRun:
             follow(self.st, move, settle_s=0.1)
         at_ready = bool(np.abs(drive.state.q(d) - q_ready).max() < 0.02)
         clipped = drive.servo.demand.clipped_s > clipped0
-        if after_release and (not at_ready or clipped or d.time - t0 > READY_WITHIN_S):
+        slow = d.time - t0 > READY_WITHIN_S
+        if after_release and (not at_ready or clipped or slow or self.at_limit):
             self.stats["unstable_after_release"] += 1
+        self.at_limit = None
         self.log.add(d.time, "ready", reached=at_ready, seconds=round(d.time - t0, 3))
 
     def finish(self, wall_s: float) -> RunResult:
