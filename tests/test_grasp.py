@@ -164,12 +164,20 @@ def test_center_picks_lift_and_hold_items_on_the_pedestals():
 def _camera_cloud_with_sensor_noise(seed=3):
     """A pedestals top view as a depth camera's cloud in its own frame, with a RealSense-like
     error: depth noise growing with z², 1-mm quantisation, dropped pixels, flying points."""
+    from dataclasses import replace
+
     from wastesort import stations
     from wastesort.sense.camera import RGBDCamera
     from wastesort.sense.cloud import back_project
     from wastesort.world.config_file import station_layout
+    from wastesort.world.layouts import BinPlacement
 
-    st = stations.build("pedestals", station_layout("pedestals"), seed=seed)
+    # The throw bins out of the top camera's view, so that the cloud holds items and pedestals
+    # only: bin rims are graspable edges too.
+    far = [BinPlacement(b, 1.6, y, size=(0.5, 0.5, 0.3)) for b, y in
+           (("paper", 0.9), ("metal", 0.0), ("plastic", -0.9))]  # fmt: skip
+    layout = replace(station_layout("pedestals"), throw_bins=far)
+    st = stations.build("pedestals", layout, seed=seed)
     sc = st.scene
     cam = RGBDCamera(sc.model, "top", 640, 480)
     f = cam.capture(sc.data, sc.geom_item)

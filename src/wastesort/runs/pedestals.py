@@ -59,9 +59,10 @@ ARC_GRID = ArcGrid(
     level_tool=False,
 )
 THROW_LIMITS = TossLimits()
-# The resting item's straight moves in and up: twice the conveyor's tool speed (no belt to keep
-# station with), at the accelerations the conveyor uses.
-PICK_TOOL = ToolMoves(v_max=0.5, a_max=3.0, j_max=30.0)
+# The resting item's straight moves in and up: faster than the conveyor's (no belt to keep
+# station with), and the fingers preshaped on the way in to the grasp's width and this margin.
+PICK_TOOL = ToolMoves(v_max=0.6, a_max=6.0, j_max=100.0)
+PRESHAPE_MARGIN_M = 0.02
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("antipodal", "gpd", "center")
 SENSING_CAMERAS = ("top", "side", "left")
@@ -206,9 +207,9 @@ class PedestalsRun:
         if lot is not None:
             lot.grasps += 1
         self.log.add(self.d.time, "reach", lot=lot_number(lot), label=target.bin.value)
-        out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.1,
-                   speed_fraction=self.cfg.speed_fraction, tool=PICK_TOOL,
-                   settle_s=0.05)  # fmt: skip
+        out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.0,
+                   speed_fraction=self.cfg.speed_fraction, tool=PICK_TOOL, settle_s=0.02,
+                   preshape_margin_m=PRESHAPE_MARGIN_M)  # fmt: skip
         if not out.holds:
             self.log.add(self.d.time, "grasp_failed", lot=lot_number(lot),
                          reason=out.reason or "nothing held")  # fmt: skip

@@ -63,14 +63,13 @@ def keyframe_toss(
     (the outcome, the keyframes run; None when they could not be planned or followed)."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
-    reason = "keyframes: the target lies above the release line"
+    reasons = []  # why each throw_start failed, once each
     for start in range(len(STARTS_M)):
         k = keyframes_for(station, target, start)
-        if k is None:
-            continue
-        got = _swing(drive, k, q0, limits, speed_fraction)
+        got = "keyframes: the target lies above the release line" if k is None else _swing(
+            drive, k, q0, limits, speed_fraction)  # fmt: skip
         if isinstance(got, str):
-            reason = got
+            reasons += [got] if got not in reasons else []
             continue
         move, swing, t_open = got
         t_began = d.time
@@ -78,7 +77,7 @@ def keyframe_toss(
         drive.servo.follow(swing, d.time)
         rim_z = float(target.p_W[2])
         return let_go(station, item, t_open, swing.duration, rim_z, watch_s, t_began), k
-    return TossOutcome(False, reason), None
+    return TossOutcome(False, "; ".join(reasons)), None
 
 
 def _swing(drive, k: KeyframeThrow, q0, limits: TossLimits, speed_fraction: float):

@@ -129,11 +129,14 @@ def pick(
     tool: ToolMoves | None = None,
     close_s: float = 0.8,
     settle_s: float = 0.2,
+    preshape_margin_m: float | None = None,
 ) -> PickOutcome:
     """Pick a resting item: joint move to the pre-grasp, straight in, close, lift `lift_m`, and
     hold `hold_s` (a slipping item shows in the gripper's reading). With `tool` the moves
     in and up go at its speeds and the lift starts as soon as the pads grip (at most `close_s`);
-    without, at the slowest speeds `_line` tries first and after the full `close_s`."""
+    without, at the slowest speeds `_line` tries first and after the full `close_s`. With
+    `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way in,
+    so that closing on the item takes a fraction of a full stroke."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     best = pre_grasp(drive, hand, grasp.X_WG, q0)
@@ -149,6 +152,8 @@ def pick(
     approach = _line(station, X[:3, 3], **line)
     if not approach.ok:
         return PickOutcome(False, None, approach.reason)
+    if preshape_margin_m is not None:
+        drive.gripper.preshape(d, 1.0 - (grasp.width + preshape_margin_m) / hand.max_stroke)
     follow(station, approach, settle_s)
     drive.gripper.close(force_n)
     if tool is None:
