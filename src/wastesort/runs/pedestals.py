@@ -2,8 +2,8 @@
 
 The state machine, each state logged as an event:
   look (top, side, left) → fuse by spatial voting → label → choose the nearest object with a
-  grasp → pick (pre-grasp, approach, close, lift) → place into the collection bin → back to
-  the ready pose → look again …
+  grasp → pick (pre-grasp, approach, close, lift) → throw into the bin of its label (or place
+  into the collection bin) → back to the ready pose → look again …
 Perception is the three sensing cameras through the masks (the detector's or the simulator's),
 the material classifier and back-projection onto the calibrated pedestal tops, fused into
 objects. The grasp is planned on the fused multi-view cloud (antipodal by default, as DrakeSort).
