@@ -279,9 +279,9 @@ class PedestalsRun:
         return n > 0
 
     def back_to_ready(self, after_release: bool = False) -> None:
-        """To the ready pose, out of the cameras' view. After a release, an arm that cannot get
-        there within READY_WITHIN_S, or meets a torque limit or (since the throw began) a
-        position limit on the way, counts as unstable."""
+        """To the ready pose, leaning back clear of the items in the cameras' views. After a
+        release, an arm that cannot get there within READY_WITHIN_S, or meets a torque limit or
+        (since the throw began) a position limit on the way, counts as unstable."""
         drive, d = self.st.drive, self.d
         t0, clipped0 = d.time, drive.servo.demand.clipped_s
         q, qd, qdd = start_state(drive, d)  # a throw hands over its arm still braking

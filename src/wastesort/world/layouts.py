@@ -180,7 +180,7 @@ class PedestalsLayout:
         0.0,
         0.9,
         0.0,
-    )  # leaning back, out of view
+    )  # leaning back, clear of the items in the three sensing views
     camera: CameraSettings = field(default_factory=CameraSettings)
     randomize: bool = True
 
