@@ -21,6 +21,7 @@ from wastesort.errors import ConfigError
 from wastesort.perceive.tracking import fit_offset
 from wastesort.runs import conveyor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
+from wastesort.runs.ledger import fraction
 
 from .grasp import in_pool, wilson95
 
@@ -165,12 +166,11 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
             out[p]["torque_clipped_seconds"] = round(clipped, 3)
         # Pooled over episodes, with the Wilson interval: accuracy is a rate over items.
         hit, n = out[p]["landed_in_target"], out[p]["released"]
-        out[p]["toss_accuracy_pooled"] = round(hit / n, 4) if n else None
-        out[p]["toss_accuracy_pooled_ci95"] = list(wilson95(hit, n))
         right = out[p]["landed_correct"]
         landed = right + out[p]["landed_wrong"] + out[p]["missed_bins"]
-        out[p]["sort_accuracy_pooled"] = round(right / landed, 4) if landed else None
-        out[p]["sort_accuracy_pooled_ci95"] = list(wilson95(right, landed))
+        for name, k, of in (("toss_accuracy", hit, n), ("sort_accuracy", right, landed)):
+            out[p][f"{name}_pooled"] = fraction(k, of)
+            out[p][f"{name}_pooled_ci95"] = list(wilson95(k, of))
         for k in ("items_total", "unstable_after_release"):  # the pedestals' own counts
             if mine and k in mine[0]:
                 out[p][k] = int(sum(r[k] for r in mine))

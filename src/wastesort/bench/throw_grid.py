@@ -23,6 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from wastesort import stations
 from wastesort.errors import ConfigError
+from wastesort.runs.ledger import fraction, median
 from wastesort.runs.pedestals import ARC_GRID, THROW_LIMITS, THROWS
 from wastesort.skills.arc_throw import arc_toss, arcs_for, why_no_arcs
 from wastesort.skills.keyframe_throw import keyframe_toss, keyframes_for
@@ -121,6 +122,8 @@ def trial(cfg: ThrowGridBench, cell: int, k: int, residual: TossResidual) -> dic
                  "x": row_i.x, "y": row_i.y, "thrown": False}  # fmt: skip
     item, site = 0, st.scene.bins[1]
     target = bin_target(st, site)
+    if cfg.throw == "keyframes":  # the planner's values for the target, thrown or not
+        row["keyframes"] = _keyframe_columns(st, target)
     if not hand_over(st, item, cfg.grip_n):
         return row | {"reason": HAND_OVER_FAILED}
     rim_z = float(target.p_W[2])
@@ -151,14 +154,6 @@ def trial(cfg: ThrowGridBench, cell: int, k: int, residual: TossResidual) -> dic
     return row
 
 
-def _share(k: int, n: int) -> float | None:
-    return round(k / n, 4) if n else None
-
-
-def _median(values: list[float]) -> float | None:
-    return round(float(np.median(values)), 4) if values else None
-
-
 def _cell(cfg: ThrowGridBench, c: int, rows: list[dict]) -> dict:
     """One target's figures over the trials whose item was handed over (S1 and S2 are the
     throw's; a failed hand-over is the bench's, counted apart)."""
@@ -168,21 +163,20 @@ def _cell(cfg: ThrowGridBench, c: int, rows: list[dict]) -> dict:
     cell = {"direction": paper.direction, "x": paper.x, "y": paper.y, "trials": len(held),
             "hand_over_failed": len(rows) - len(held),
             "thrown": sum(r["thrown"] for r in held),
-            "s1": _share(sum(r.get("s1", False) for r in held), len(held)),
-            "s2": _share(sum(r.get("s2", False) for r in held), len(held)),
-            "landing_error_m_median": _median(errors),
+            "s1": fraction(sum(r.get("s1", False) for r in held), len(held)),
+            "s2": fraction(sum(r.get("s2", False) for r in held), len(held)),
+            "landing_error_m_median": median(errors),
             "not_thrown": sorted({r["reason"] for r in held if not r["thrown"]})}  # fmt: skip
     if cfg.throw == "keyframes":
-        cell |= _keyframe_columns(c) | {"paper": {"opt_dist": paper.opt_dist,
+        cell |= rows[0].get("keyframes", {}) | {"paper": {"opt_dist": paper.opt_dist,
                 "opt_lift": paper.opt_lift, "v_throw": paper.v_throw,
                 "t_swing": paper.t_swing}}  # fmt: skip
     return cell
 
 
-def _keyframe_columns(cell: int) -> dict:
-    """Our eq. 2–4 values for the cell's target from the station's throw_start."""
-    st = stations.build("pedestals", grid_layout(STAND_INS[0], TABLE_I[cell].x, TABLE_I[cell].y), 0)
-    k = keyframes_for(st, bin_target(st, st.scene.bins[1]))
+def _keyframe_columns(st, target) -> dict:
+    """Our eq. 2–4 values for the target from the station's throw_start."""
+    k = keyframes_for(st, target)
     if k is None:
         return {}
     return {"opt_dist": round(k.d_throw_m, 3), "opt_lift": round(k.h_lift_m, 3),
@@ -217,10 +211,10 @@ def run(cfg: ThrowGridBench, progress=None, workers: int = 1, out: Path | None =
         "trials": len(rows),
         "hand_over_failed": len(rows) - n,
         "thrown": sum(r["thrown"] for r in held),
-        "s1": _share(sum(r.get("s1", False) for r in held), n),
-        "s2": _share(s2_all, n),
+        "s1": fraction(sum(r.get("s1", False) for r in held), n),
+        "s2": fraction(s2_all, n),
         "s2_ci95": list(wilson95(s2_all, n)),
-        "landing_error_m_median": _median(errors),
+        "landing_error_m_median": median(errors),
         "targets": len(cells),
         "targets_meeting_s1_0.98_s2_0.95": sum(
             c["s1"] is not None and c["s1"] >= 0.98 and c["s2"] >= 0.95 for c in cells

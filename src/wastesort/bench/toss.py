@@ -20,6 +20,7 @@ import numpy as np
 from wastesort.errors import ConfigError
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.runs.conveyor import THROWS
+from wastesort.runs.ledger import median
 from wastesort.skills.arc_throw import arc_toss, arcs_for
 from wastesort.skills.pick import pick
 from wastesort.skills.throw import bin_target, toss, toss_limits, tosses_for
@@ -149,7 +150,7 @@ def run(cfg: TossBench, progress=None, workers: int = 1, out: Path | None = None
         "dropped": sum(bool(r.get("dropped")) for r in rows),
         "toss_accuracy": round(ok / len(thrown), 4) if thrown else None,
         "toss_accuracy_ci95": list(wilson95(ok, len(thrown))),
-        "landing_error_m_median": round(float(np.median(errors)), 4) if errors else None,
+        "landing_error_m_median": median(errors),
         "landing_error_m_p95": round(float(np.percentile(errors, 95)), 4) if errors else None,
         "arm_s_median": round(float(np.median([r["arm_s"] for r in thrown])), 3)
         if thrown

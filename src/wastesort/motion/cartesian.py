@@ -132,42 +132,25 @@ def _arc_leg(start, goal, v_max: float, a_max: float, j_max: float) -> ruckig.Tr
 
 def plan_toss_line(
     p_start_W, u_W, R_start_W, R_stop_W, v: float, s_open: float, s_cruise_end: float,
-    s_stop: float, a_max: float, j_max: float,
+    s_stop: float | None, a_max: float, j_max: float,
 ) -> tuple[LineTrajectory, float]:  # fmt: skip
     """A toss along p_start_W + s·u_W, the tool turning from R_start_W to R_stop_W: accelerate
     to v by s_open, cruise at v to s_cruise_end (the gripper opens meanwhile), brake to rest by
-    s_stop. Returns the line and the time it reaches s_open, when the open command goes out."""
+    s_stop. With `s_stop` None the line ends at speed at s_cruise_end and the joints are left to
+    brake (`trajectory.plan_stop`), in far less room than a straight line would. Returns the
+    line and the time it reaches s_open, when the open command goes out."""
     p0 = _finite(p_start_W, (3,), "p_start_W")
     u = _finite(u_W, (3,), "u_W") / np.linalg.norm(u_W)
     R0, R1 = _rotation(R_start_W, "R_start_W"), _rotation(R_stop_W, "R_stop_W")
-    if not 0 < s_open < s_cruise_end < s_stop:
+    if not 0 < s_open < s_cruise_end or (s_stop is not None and not s_cruise_end < s_stop):
         raise ConfigError("s_open", f"need 0 < {s_open} < {s_cruise_end} < {s_stop}")
     legs = [
         _arc_leg((0.0, 0.0), (s_open, v), v, a_max, j_max),
         _arc_leg((s_open, v), (s_cruise_end, v), v, a_max, j_max),
-        _arc_leg((s_cruise_end, v), (s_stop, 0.0), v, a_max, j_max),
     ]
-    path = LinePath(p0, p0 + s_stop * u, R0, R1)
-    return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
-
-
-def plan_release_line(
-    p_start_W, u_W, R_W, v: float, s_open: float, s_end: float, a_max: float, j_max: float
-) -> tuple[LineTrajectory, float]:
-    """A throw's line that ends at speed: from rest at p_start_W along u_W, the tool's
-    orientation held, at v by s_open (the open command goes out), cruising to s_end. Braking
-    is left to the joints (`trajectory.plan_stop`), which stop the arm in far less room than a
-    straight line would. Returns the line and the time it reaches s_open."""
-    p0 = _finite(p_start_W, (3,), "p_start_W")
-    u = _finite(u_W, (3,), "u_W") / np.linalg.norm(u_W)
-    R = _rotation(R_W, "R_W")
-    if not 0 < s_open < s_end:
-        raise ConfigError("s_open", f"need 0 < {s_open} < {s_end}")
-    legs = [
-        _arc_leg((0.0, 0.0), (s_open, v), v, a_max, j_max),
-        _arc_leg((s_open, v), (s_end, v), v, a_max, j_max),
-    ]
-    path = LinePath(p0, p0 + s_end * u, R, R)
+    if s_stop is not None:
+        legs.append(_arc_leg((s_cruise_end, v), (s_stop, 0.0), v, a_max, j_max))
+    path = LinePath(p0, p0 + (s_cruise_end if s_stop is None else s_stop) * u, R0, R1)
     return LineTrajectory(path, JointTrajectory(legs)), float(legs[0].duration)
 
 

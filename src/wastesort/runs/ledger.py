@@ -344,3 +344,8 @@ def rate_per_hour(count: int, sim_seconds: float) -> float:
 
 def fraction(k: int, n: int) -> float | None:
     return round(k / n, 4) if n else None
+
+
+def median(values, digits: int = 4) -> float | None:
+    """The median, rounded; None of nothing."""
+    return round(float(np.median(values)), digits) if len(values) else None

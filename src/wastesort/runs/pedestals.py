@@ -41,7 +41,7 @@ from wastesort.toss.residual import TossResidual, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
-from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number
+from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number, median
 from .report import RunResult, run_result, summarize
 from .settings import check_choices, check_length
 
@@ -247,18 +247,18 @@ class PedestalsRun:
         (placing, a label with no throw bin, or no throw the arm can run from here): (the bin
         it was let go over, or None; whether the pads held it when they opened; why not)."""
         st, cfg = self.st, self.cfg
-        body = None if item < 0 else int(st.scene.item_body[item])
+        held = None if item < 0 else item  # what the books can name, for the throw to watch
+        body = None if held is None else int(st.scene.item_body[held])
         if cfg.placement == "toss" and label in self.sites:
             target = self.targets[label]
             if cfg.throw == "arc":
                 plans = arcs_for(st, target, self.residual.ratio(kind), cfg.speed_fraction,
                                  ARC_GRID, THROW_LIMITS)  # fmt: skip
-                res, used = arc_toss(st, item if item >= 0 else None, plans, float(target.p_W[2]),
+                res, used = arc_toss(st, held, plans, float(target.p_W[2]),
                                      THROW_LIMITS, watch_s=0.0, speed_fraction=cfg.speed_fraction,
                                      nearest_within=cfg.toss_slack, ride_out=False)  # fmt: skip
             else:
-                res, used = keyframe_toss(st, item if item >= 0 else None, target,
-                                          cfg.speed_fraction, THROW_LIMITS)  # fmt: skip
+                res, used = keyframe_toss(st, held, target, cfg.speed_fraction, THROW_LIMITS)
             if used is not None:
                 return self.sites[label], res.held_at_open, res.reason
             reason = res.reason
@@ -315,7 +315,7 @@ class PedestalsRun:
             # S1 and S2 as DrakeSort counts them: held until the release, then in the target.
             "s1_retention": fraction(self.stats["released"], held),
             "s2_in_target": fraction(in_target, len(released)),
-            "landing_error_m_median": _median(self.ledger.landing_errors()),
+            "landing_error_m_median": median(self.ledger.landing_errors()),
             "unstable_after_release": self.stats["unstable_after_release"],
         }
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
@@ -324,10 +324,6 @@ class PedestalsRun:
         summary |= self.eyes.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                           STATE_OF_EVENT, "look")  # fmt: skip
-
-
-def _median(values: list[float]) -> float | None:
-    return round(float(np.median(values)), 4) if values else None
 
 
 def run(cfg: PedestalsRunConfig, model: Path | None = None, out_dir: Path | None = None,

@@ -127,13 +127,13 @@ def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarr
     headings = toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0))
     if plan.R_WT_release is not None:  # the tool turns anyway: first what the search checked
         headings = [plan.R_WT_release, *headings]
+    seed = q0 if plan.q_release is None else plan.q_release  # the rates the search checked
+    v_cap = v_max if plan.spread_rates else None
     for R in headings:
-        seed = q0 if plan.q_release is None else plan.q_release  # the rates the search checked
         ik = solve_in_branch(drive, tool_pose(plan.p_release_W, R), seed, q_ready)
         if ik is None:
             continue
-        qd = release_rates(drive.ik, ik.q, plan.v_release_W,
-                           v_max if plan.spread_rates else None, plan.level_tool)  # fmt: skip
+        qd = release_rates(drive.ik, ik.q, plan.v_release_W, v_cap, plan.level_tool)
         if qd is not None and np.all(np.abs(qd) <= v_max):
             return ik.q, qd
         reason = "release speed beyond the joint speed limits"
@@ -150,14 +150,22 @@ def arc_trajectory(
     if not out.ok:
         return out.reason
     q_on = q_R + qd_R * limits.margin_s
-    braking = drive.limits_for(q_R, q_on).scaled(speed_fraction).gentler(limits.stop_fraction)
-    stop = plan_stop(q_on, qd_R, braking)
+    stop = stop_after_release(drive, q_on, qd_R, limits, speed_fraction, q_before=q_R)
     if not stop.ok:
         return stop.reason
     # Constant q̇: every coefficient past a1 is zero.
     on = QuinticSegment(q_R, q_on, limits.margin_s, qd_R, qd_R)
     legs = [*out.trajectory.segments, on, *stop.trajectory.segments]
     return JointTrajectory(legs), out.trajectory.duration
+
+
+def stop_after_release(drive, q, qd, limits: TossLimits, speed_fraction: float, q_before=None):
+    """The joints' stop from (q, q̇) after a release, gentler than a free move's
+    (`TossLimits.stop_fraction`) so that the item falls out of the open pads first; under the
+    limits of the move from `q_before` (q if None) to q."""
+    q_before = q if q_before is None else q_before
+    braking = drive.limits_for(q_before, q).scaled(speed_fraction).gentler(limits.stop_fraction)
+    return plan_stop(q, qd, braking)
 
 
 def plan_bin_arcs(
@@ -180,6 +188,7 @@ def plan_bin_arcs(
     v_max = SPEED_MARGIN * np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
     X_ready = drive.ik.fk(q_ready)
     p_base = np.asarray(drive.p_W_base, float)
+    v_cap = v_max if grid.spread_rates else None
     ranked, best_share = [], 0.0
     for b in np.radians(grid.bearing_deg):
         for r in grid.radius_m:
@@ -194,7 +203,6 @@ def plan_bin_arcs(
                     v_fly = release_velocity(p_R, target.p_W, theta)
                     if v_fly is None:
                         continue
-                    v_cap = v_max if grid.spread_rates else None
                     qd = release_rates(drive.ik, ik.q, v_fly, v_cap, grid.level_tool)
                     if qd is None:
                         continue

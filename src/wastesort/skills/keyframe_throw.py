@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from wastesort.motion.cartesian import line_in_joint_space, plan_release_line
-from wastesort.motion.trajectory import JointTrajectory, plan_joint_move, plan_stop, ramp_distance
+from wastesort.motion.cartesian import line_in_joint_space, plan_toss_line
+from wastesort.motion.trajectory import JointTrajectory, plan_joint_move, ramp_distance
 from wastesort.toss.keyframes import KeyframeThrow, plan_keyframes
 from wastesort.toss.release import BinTarget, TossLimits
 
+from .arc_throw import stop_after_release
 from .pick import follow, solve_in_branch
 from .throw import TossOutcome, let_go, tool_pose
 
@@ -93,15 +94,14 @@ def _swing(drive, k: KeyframeThrow, q0, limits: TossLimits, speed_fraction: floa
     ik = solve_in_branch(drive, tool_pose(p_back, R), q0)
     if ik is None:
         return "keyframes: throw_start unreachable"
-    line, t_open = plan_release_line(p_back, u, R, v, s_release - v * limits.open_delay_s,
-                                     s_release + v * limits.margin_s, limits.a_max,
-                                     limits.j_max)  # fmt: skip
+    line, t_open = plan_toss_line(p_back, u, R, R, v, s_release - v * limits.open_delay_s,
+                                  s_release + v * limits.margin_s, None, limits.a_max,
+                                  limits.j_max)  # fmt: skip
     on_line = line_in_joint_space(drive.ik, line, ik.q)
     if not on_line.ok:
         return f"keyframes: {on_line.reason}"
     q_end, qd_end = on_line.trajectory.at(on_line.trajectory.duration)[:2]
-    braking = drive.limits_for(q_end, q_end).scaled(speed_fraction).gentler(limits.stop_fraction)
-    stop = plan_stop(q_end, qd_end, braking)
+    stop = stop_after_release(drive, q_end, qd_end, limits, speed_fraction)
     if not stop.ok:
         return f"keyframes: {stop.reason}"
     move = plan_joint_move(q0, ik.q, drive.limits_for(q0, ik.q), speed_fraction)
