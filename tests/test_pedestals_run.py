@@ -106,22 +106,26 @@ def test_the_stream_sets_pool_items_on_emptied_pedestals_only():
     sc = st.scene
     assert len(sc.items) == 5 and st.parked == [3, 4]
     assert st.refill() == 0  # every pedestal still holds its item
+    assert not st.all_empty()
     st.park(0)  # the item on the first pedestal taken away
     assert st.on_pedestal(sc.p_W(0)) is None
     assert st.refill() == 1 and st.parked == [4, 0]
     st.run(0.5)
     assert st.on_pedestal(sc.p_W(3)) == 0 and st.fed == [(st.fed[0][0], 3)]
     assert [st.on_pedestal(sc.p_W(i)) for i in (1, 2)] == [1, 2]
+    for i in (1, 2, 3):
+        st.park(i)
+    assert st.all_empty()
 
 
 def test_with_the_stream_the_run_goes_on_past_the_first_three_items():
     r = run(PedestalsRunConfig("place", masks="truth", seed=SEED, minutes=0.75, picker="gpd"))
     s = r.summary
-    restocks = [e for e in r.events if e["event"] == "restock"]
-    assert restocks and restocks[0]["items"] >= 1
+    # Fed while the arm is away after the last item's release, or on a look that finds nothing.
+    feeds = [e for e in r.events if e["event"] in ("fed", "restock")]
+    assert feeds and feeds[0]["items"] >= 1
     assert s["items_total"] > 3 and s["released"] > 3
     assert s["landed_in_target"] == s["released"]
-    assert "restock" in s["time_budget_s"]
 
 
 def _cli(*args):

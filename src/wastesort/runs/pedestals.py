@@ -9,9 +9,11 @@ the material classifier and back-projection onto the calibrated pedestal tops, f
 objects. The grasp is planned on the fused multi-view cloud (antipodal by default, as DrakeSort).
 The robot decides from its cameras and its gripper's reading only; the books follow the
 simulator's truth beside it. A grasp that holds nothing is tried once more on a new look, then
-the item is left. When a look finds nothing it can grasp, the station's stream sets new items
-on the emptied pedestals (as an operator would); the run ends when it can set none, or at
-`minutes` or `items`.
+the item is left. The station's stream sets new items on the emptied pedestals (as an operator
+would) once a release leaves every pedestal empty, the arm away over the bins, and whenever a
+look finds nothing it can grasp; the run ends when it can set none, or at `minutes` or `items`.
+The arc throw takes over the pick's lift on the way up, and of its likely throws it runs the
+one after which the arm is back at ready soonest.
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ THROW_LIMITS = TossLimits()
 # station with), and the fingers preshaped on the way in to the grasp's width and this margin.
 PICK_TOOL = ToolMoves(v_max=0.6, a_max=6.0, j_max=100.0)
 PRESHAPE_MARGIN_M = 0.02
+# The arc throw takes over the lift this far up, the arm still rising (`stage.start_state`).
+HANDOFF_M = 0.05
 CLASSIFIERS = ("detector", "vlm", "oracle")
 PICKERS = ("antipodal", "gpd", "center")
 SENSING_CAMERAS = ("top", "side", "left")
@@ -207,9 +211,11 @@ class PedestalsRun:
         if lot is not None:
             lot.grasps += 1
         self.log.add(self.d.time, "reach", lot=lot_number(lot), label=target.bin.value)
+        hands_over = self.cfg.placement == "toss" and self.cfg.throw == "arc"
         out = pick(self.st, grasp, self.hand, self.cfg.grip_n, self.cfg.lift_m, hold_s=0.0,
                    speed_fraction=self.cfg.speed_fraction, tool=PICK_TOOL, settle_s=0.02,
-                   preshape_margin_m=PRESHAPE_MARGIN_M)  # fmt: skip
+                   preshape_margin_m=PRESHAPE_MARGIN_M,
+                   handoff_m=HANDOFF_M if hands_over else None)  # fmt: skip
         if not out.holds:
             self.log.add(self.d.time, "grasp_failed", lot=lot_number(lot),
                          reason=out.reason or "nothing held")  # fmt: skip
@@ -239,6 +245,11 @@ class PedestalsRun:
             self.log.add(self.d.time, "released", lot=lot_number(lot), target=site.name)
             if lot is not None:
                 self.ledger.released(lot, site.name, target.bin.value)
+        if self.cfg.stream_pool and self.st.all_empty():
+            # The stream sets new items while the arm is away over the bins: they settle as it
+            # comes back, and the look at ready finds them.
+            self.log.add(self.d.time, "fed", items=self.st.refill())
+            self.ledger.sync()
         self.back_to_ready(after_release=True)
         return True
 
@@ -256,7 +267,8 @@ class PedestalsRun:
                                  ARC_GRID, THROW_LIMITS)  # fmt: skip
                 res, used = arc_toss(st, held, plans, float(target.p_W[2]),
                                      THROW_LIMITS, watch_s=0.0, speed_fraction=cfg.speed_fraction,
-                                     nearest_within=cfg.toss_slack, ride_out=False)  # fmt: skip
+                                     nearest_within=cfg.toss_slack, ride_out=False,
+                                     back_to=np.asarray(st.layout.arm_ready, float))  # fmt: skip
             else:
                 res, used = keyframe_toss(st, held, target, cfg.speed_fraction, THROW_LIMITS)
             if used is not None:

@@ -289,12 +289,14 @@ def arc_toss(
     speed_fraction: float = SPEED_FRACTION,
     nearest_within: float | None = None,
     ride_out: bool = True,
+    back_to=None,
 ) -> tuple[TossOutcome, ArcPlan | None]:
     """Run the first of `plans` the arm can reach from where it is, with `item` in the hand, as
     `throw.toss` runs a line: of the plans about as likely as the best (`nearest_within`), the
     one whose release state comes soonest. Without `ride_out` it returns as the margin after
     the release ends, the arm braking under the servo: the next move takes over from there
-    (`stage.start_state`) instead of starting from rest."""
+    (`stage.start_state`) instead of starting from rest. With `back_to` (joint angles), the
+    soonest is the one the arm is back there soonest after, from its release state on."""
     drive, d = station.drive, station.scene.data
     q0, qd0, qdd0 = start_state(drive, d)
     v_max = np.asarray(drive.servo.limits.scaled(speed_fraction).v_max)
@@ -304,7 +306,14 @@ def arc_toss(
         if isinstance(state, str):
             return state
         arc = arc_trajectory(drive, q0, *state, limits, speed_fraction, qd0, qdd0)
-        return arc if isinstance(arc, str) else (arc[1], arc)
+        if isinstance(arc, str):
+            return arc
+        if back_to is None:
+            return arc[1], arc
+        q_on = state[0] + state[1] * limits.margin_s
+        back = plan_joint_move(q_on, back_to, drive.limits_for(q_on, back_to), speed_fraction,
+                               qd_start=state[1])  # fmt: skip
+        return (arc[1] + limits.margin_s + back.trajectory.duration if back.ok else np.inf), arc
 
     plan, got = soonest_likely(plans, nearest_within, attempt, "no arc throw planned")
     if plan is None:

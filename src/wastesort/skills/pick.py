@@ -130,13 +130,15 @@ def pick(
     close_s: float = 0.8,
     settle_s: float = 0.2,
     preshape_margin_m: float | None = None,
+    handoff_m: float | None = None,
 ) -> PickOutcome:
     """Pick a resting item: joint move to the pre-grasp, straight in, close, lift `lift_m`, and
     hold `hold_s` (a slipping item shows in the gripper's reading). With `tool` the moves
     in and up go at its speeds and the lift starts as soon as the pads grip (at most `close_s`);
     without, at the slowest speeds `_line` tries first and after the full `close_s`. With
     `preshape_margin_m` the fingers close to the grasp's width plus that margin on the way in,
-    so that closing on the item takes a fraction of a full stroke."""
+    so that closing on the item takes a fraction of a full stroke. With `handoff_m` it returns
+    once the lift has raised the tool that far, the arm still lifting, as `pick_moving` does."""
     drive, d = station.drive, station.scene.data
     q0 = drive.state.q(d)
     best = pre_grasp(drive, hand, grasp.X_WG, q0)
@@ -160,11 +162,16 @@ def pick(
         run_for(station, close_s)
     else:
         run_until(station, lambda: drive.gripper.holds(d, GRIP_READY * force_n), close_s)
+    z_grasp = drive.ik.fk(drive.state.q(d))[2, 3]  # in the frame _time_risen reads
     lift = _line(station, drive.state.X_WG(d)[:3, 3] + [0.0, 0.0, lift_m], **line)
     if not lift.ok:
         return PickOutcome(True, None, lift.reason)
-    follow(station, lift, settle_s)
-    run_for(station, hold_s)
+    if handoff_m is None:
+        follow(station, lift, settle_s)
+        run_for(station, hold_s)
+    else:
+        drive.servo.follow(lift.trajectory, d.time)
+        run_for(station, _time_risen(drive, lift.trajectory, z_grasp + handoff_m))
     return _outcome(drive, d)
 
 

@@ -120,6 +120,13 @@ class PedestalsStation:
                 return k
         return None
 
+    def all_empty(self) -> bool:
+        """Nothing stands on any pedestal: the stream's cue to set new items (the world's own
+        view, as the operator's)."""
+        sc = self.scene
+        return all(self.on_pedestal(sc.p_W(it.id)) is None
+                   for it in sc.items if it.id not in self.parked)  # fmt: skip
+
     def refill(self) -> int:
         """Set an item of the pool on each pedestal nothing stands on (the world's stream, as an
         operator would); returns how many were set."""
