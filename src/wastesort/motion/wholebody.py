@@ -296,35 +296,61 @@ def _quintic(X0: np.ndarray, X1: np.ndarray, t: float, T: float) -> tuple[np.nda
     return X, np.r_[ds * dp, ds * theta]
 
 
-def reach_shares(station, X_WG_target, phase: Phase, seconds: float) -> tuple[float, float]:
-    """Reach X_WG_target in `station` and return (base share, arm share) of the TCP's travel.
+@dataclass(frozen=True)
+class Reach:
+    """How a whole-body reach went: the base's and the arm's shares of the TCP's travel, and the
+    TCP's position error from the target at the end."""
 
-    The target moves on a quintic over the first 3/4 of `seconds`; each share integrates the
-    speed the base columns (‖J_v q̇_v‖) or arm columns (‖J_r q̇_r‖) give the TCP.
-    """
+    base_share: float
+    arm_share: float
+    ee_error_m: float
+    seconds: float
+
+
+def reach(station, ctl: WholeBodyController, X_WG_target, seconds: float,
+          tol_m: float | None = None, done=None) -> Reach:  # fmt: skip
+    """Move the TCP to X_WG_target under `ctl`'s phase: the set-point on a quintic over the first
+    3/4 of `seconds` (the paper's trajectories), then held. With `tol_m` it ends once the
+    set-point has arrived and the TCP is within tol_m of it; `done()` ends it at once. Each
+    share integrates the speed the base columns (‖J_v q̇_v‖) or arm columns (‖J_r q̇_r‖) give
+    the TCP. The station's joint servo stands aside meanwhile."""
     m, d = station.scene.model, station.scene.data
-    ctl = WholeBodyController(m, station.arm, phase=phase)
-    ctl.reset(d)
     X0, dt = ctl.X_WG(d), m.opt.timestep
     X1 = _check_shape("X_WG_target", X_WG_target, (4, 4))
-    drive = getattr(station, "drive", None)  # the station's own joint servo must stand aside
+    T = 0.75 * seconds
+    drive = getattr(station, "drive", None)
     was_on = getattr(drive, "enabled", False)
     if drive is not None:
         drive.enabled = False
     base = arm = 0.0
+    k = 0
     try:
         for k in range(round(seconds / dt)):
             J = ctl.jacobian(d)[:3]
             qd = d.qvel[ctl.dofs]
             base += float(np.linalg.norm(J[:, :3] @ qd[:3])) * dt
             arm += float(np.linalg.norm(J[:, 3:] @ qd[3:])) * dt
-            ctl.apply(d, ctl.update(d, *_quintic(X0, X1, k * dt, 0.75 * seconds)))
+            cmd = ctl.update(d, *_quintic(X0, X1, k * dt, T))
+            ctl.apply(d, cmd)
             station.step()
+            if done is not None and done():
+                break
+            if tol_m is not None and k * dt >= T and cmd.ee_error <= tol_m:
+                break
     finally:
         if drive is not None:
             drive.enabled = was_on
     total = max(base + arm, 1e-12)
-    return base / total, arm / total
+    err = float(np.linalg.norm(ctl.X_WG(d)[:3, 3] - X1[:3, 3]))
+    return Reach(base / total, arm / total, err, (k + 1) * dt)
+
+
+def reach_shares(station, X_WG_target, phase: Phase, seconds: float) -> tuple[float, float]:
+    """Reach X_WG_target in `station` and return (base share, arm share) of the TCP's travel."""
+    ctl = WholeBodyController(station.scene.model, station.arm, phase=phase)
+    ctl.reset(station.scene.data)
+    r = reach(station, ctl, X_WG_target, seconds)
+    return r.base_share, r.arm_share
 
 
 def median_update_ms(station, n: int = 500) -> float:

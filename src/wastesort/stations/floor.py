@@ -9,7 +9,8 @@ them.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -27,6 +28,8 @@ from .stage import ArmDrive, add_room, add_station_camera, drive_arm, run_for
 
 BASE_JOINTS = ("base/x", "base/y", "base/yaw")
 BASE_CLEARANCE_M = 0.06  # chassis floats this high: its slides fix the height, wheels are looks
+ITEM_OBSTACLE_GAP_M = 0.3  # items spawn at least this far outside an obstacle
+PASSAGE_M = 1.1  # random obstacles leave at least this much between each other and the walls
 
 
 @dataclass
@@ -37,6 +40,8 @@ class FloorStation:
     drive: ArmDrive
     rng: np.random.Generator
     floor_style: str
+    obstacles: list[tuple[float, float, float, float, float]]  # (x, y, sx, sy, h) in W
+    watchers: list[Callable[[], None]] = field(default_factory=list)  # called after every step
 
     @classmethod
     def build(cls, layout: FloorLayout, seed: int) -> FloorStation:
@@ -44,6 +49,10 @@ class FloorStation:
         spec = new_world_spec("floor")
         style = add_room(spec, layout.room_size, layout.randomize, rng, layout.floor_texture)
         _add_walls(spec, layout.room_size)
+        obstacles = list(layout.obstacles) + _random_obstacles(rng, layout)
+        for i, (x, y, sx, sy, h) in enumerate(obstacles):
+            add_box(spec.worldbody, f"obstacle{i}", (sx, sy, h), (x, y, h / 2),
+                    (0.55, 0.42, 0.3, 1))  # fmt: skip
 
         base, bins = _add_mobile_base(spec, layout)
         mount = (0.16, 0.0, layout.base_height)  # in the base frame; IK works in that frame
@@ -59,7 +68,7 @@ class FloorStation:
             ),
         ]
 
-        poses = _scatter(rng, layout)
+        poses = _scatter(rng, layout, obstacles)
         items, _ = add_items(spec, rng, layout.kinds, poses)
         scene = compile_scene(spec, items, bins, cameras)
         drive = drive_arm(scene, arm, layout.arm_ready, attach, mount)
@@ -68,7 +77,7 @@ class FloorStation:
             q = resting_quat(rng, ext)
             p = scene.p_W(it.id)
             scene.set_item_pose(it.id, (p[0], p[1], resting_height(ext, q) + 0.005), q)
-        station = cls(layout, scene, arm, drive, rng, style)
+        station = cls(layout, scene, arm, drive, rng, style, obstacles)
         station.run(0.5)
         return station
 
@@ -77,9 +86,25 @@ class FloorStation:
         for j, v in zip(BASE_JOINTS, v_xy_yaw):
             self.scene.data.actuator(j).ctrl[0] = v
 
+    def base_pose(self) -> np.ndarray:
+        """(x, y, yaw) of the base in W, from its joint sensors (the wheels' odometry)."""
+        d = self.scene.data
+        return np.array([d.joint(j).qpos[0] for j in BASE_JOINTS])
+
+    def X_WB(self) -> np.ndarray:
+        """The base frame B in W: the arm's IK and the bins on its back are given in B."""
+        x, y, yaw = self.base_pose()
+        X = np.eye(4)
+        c, s = np.cos(yaw), np.sin(yaw)
+        X[:2, :2] = [[c, -s], [s, c]]
+        X[:2, 3] = x, y
+        return X
+
     def step(self) -> None:
         self.drive.step(self.scene.data)
         mujoco.mj_step(self.scene.model, self.scene.data)
+        for watch in self.watchers:
+            watch()
 
     def run(self, seconds: float) -> None:
         run_for(self, seconds)
@@ -139,8 +164,9 @@ def _add_mobile_base(
         conaffinity=0,
         mass=0.0,
     )
-    for j, kv in zip(BASE_JOINTS, (1.0e4, 1.0e4, 2.0e3)):
-        add_velocity_actuator(spec, j, j, kv=kv, v_max=1.5)
+    v_max = (layout.base_speed, layout.base_speed, layout.base_turn_rate)
+    for j, kv, v in zip(BASE_JOINTS, (1.0e4, 1.0e4, 2.0e3), v_max):
+        add_velocity_actuator(spec, j, j, kv=kv, v_max=v)
     # Three bins side by side on the rear half of the top plate, as on GarbageNet's robot.
     bx, by = lx / 2 - 0.06, ly / 3
     bins = [
@@ -152,16 +178,52 @@ def _add_mobile_base(
     return base, bins
 
 
-def _scatter(rng: np.random.Generator, layout: FloorLayout) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Random spots on the floor, outside the robot's clear zone and apart from each other."""
+def _gap_to_box(p: np.ndarray, box) -> float:
+    """How far the point p (x, y) lies outside the obstacle box's footprint (0 inside)."""
+    x, y, sx, sy, _ = box
+    return float(np.hypot(max(abs(p[0] - x) - sx / 2, 0.0), max(abs(p[1] - y) - sy / 2, 0.0)))
+
+
+def _random_obstacles(rng: np.random.Generator, layout: FloorLayout) -> list:
+    """`layout.random_obstacles` boxes (crates, a table-like block) outside the robot's clear
+    zone, each PASSAGE_M from the walls and from the others, so the base can pass round."""
+    out = list(layout.obstacles)
+    half = layout.room_size / 2
+    for _ in range(200 * layout.random_obstacles):
+        if len(out) == len(layout.obstacles) + layout.random_obstacles:
+            break
+        sx, sy = rng.uniform(0.3, 0.9, 2)
+        h = rng.uniform(0.35, 0.75)
+        lim = half - PASSAGE_M - np.array([sx, sy]) / 2
+        p = rng.uniform(-lim, lim)
+        box = (float(p[0]), float(p[1]), float(sx), float(sy), float(h))
+        if _gap_to_box(np.zeros(2), box) < layout.clear_radius or any(
+            _box_gap(box, o) < PASSAGE_M for o in out
+        ):
+            continue
+        out.append(box)
+    return [tuple(round(v, 3) for v in b) for b in out[len(layout.obstacles):]]
+
+
+def _box_gap(a, b) -> float:
+    dx = max(abs(a[0] - b[0]) - (a[2] + b[2]) / 2, 0.0)
+    dy = max(abs(a[1] - b[1]) - (a[3] + b[3]) / 2, 0.0)
+    return float(np.hypot(dx, dy))
+
+
+def _scatter(rng: np.random.Generator, layout: FloorLayout, obstacles=()) -> list:
+    """Random spots on the floor, outside the robot's clear zone, apart from each other and
+    clear of the obstacles."""
     half = layout.room_size / 2 - 0.4
     spots: list[np.ndarray] = []
     for _ in range(200 * layout.items):
         if len(spots) == layout.items:
             break
         p = rng.uniform(-half, half, 2)
-        if np.linalg.norm(p) < layout.clear_radius or any(
-            np.linalg.norm(p - s) < 0.3 for s in spots
+        if (
+            np.linalg.norm(p) < layout.clear_radius
+            or any(np.linalg.norm(p - s) < 0.3 for s in spots)
+            or any(_gap_to_box(p, b) < ITEM_OBSTACLE_GAP_M for b in obstacles)
         ):
             continue
         spots.append(p)

@@ -224,6 +224,12 @@ class FloorLayout:
     arm_ready: tuple[float, ...] = (-1.5708, -1.0, 0.0, -2.9, 0.0, 2.4, 0.785)
     camera: CameraSettings = field(default_factory=CameraSettings)
     randomize: bool = True
+    # Static boxes on the floor, each (x, y, size x, size y, height), and this many more at
+    # seeded places; no item spawns on or under one.
+    obstacles: tuple[tuple[float, float, float, float, float], ...] = ()
+    random_obstacles: int = 0
+    base_speed: float = 1.0  # m/s, a SUMMIT-XL's indoor range
+    base_turn_rate: float = 1.0  # rad/s
 
     def validate(self) -> None:
         _check_joints("arm_ready", self.arm_ready, 7)
@@ -248,6 +254,22 @@ class FloorLayout:
         if self.clear_radius > self.room_size / 2 - 0.5:
             raise ConfigError("clear_radius", "leaves no floor for garbage in this room")
         self.camera.validate()
+        _positive("base_speed", self.base_speed)
+        _positive("base_turn_rate", self.base_turn_rate)
+        if not 0 <= self.random_obstacles <= 8:
+            raise ConfigError("random_obstacles", f"must be in [0, 8], got {self.random_obstacles}")
+        r_base = math.hypot(*self.base_footprint) / 2
+        for i, box in enumerate(self.obstacles):
+            name = f"obstacles[{i}]"
+            if len(box) != 5 or min(box[2:]) <= 0:
+                raise ConfigError(name, f"must be (x, y, size x, size y, height > 0), got {box}")
+            x, y, sx, sy, _ = box
+            if abs(x) + sx / 2 > self.room_size / 2 or abs(y) + sy / 2 > self.room_size / 2:
+                raise ConfigError(name, f"lies outside the {self.room_size} m room")
+            # The nearest point of the box to the robot's start, the base's centre.
+            gap = math.hypot(max(abs(x) - sx / 2, 0.0), max(abs(y) - sy / 2, 0.0))
+            if gap < r_base + 0.05:
+                raise ConfigError(name, f"overlaps the robot's start ({gap:.2f} m from its centre)")
 
 
 LAYOUTS: dict[str, type] = {

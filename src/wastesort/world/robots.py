@@ -153,6 +153,9 @@ def attach_iiwa_robotiq(
     return _attach_arm(world, frame, IIWA14, "base", prefix, joints, actuators, tau_max, "iiwa14")
 
 
+PANDA_HAND_KP = 1000.0  # N/m on the finger tendon
+
+
 def attach_panda(
     world: mujoco.MjSpec,
     frame: mujoco.MjsFrame,
@@ -165,6 +168,14 @@ def attach_panda(
     names = tuple(f"joint{i}" for i in range(1, 8)), tuple(f"actuator{i}" for i in range(1, 8))
     if tau_max is not None:
         use_torque_motors(arm, *names, tau_max)
+    # Menagerie's hand servo (100 N/m on the finger tendon) squeezes only kp × opening, about
+    # 2.5 N across a 5 cm item, whatever it is told; the Franka Hand holds 70 N continuously. A
+    # stiffer servo, the same positions for the same commands, lets the grip law reach its force.
+    hand = arm.actuator("actuator8")
+    k = PANDA_HAND_KP / -hand.biasprm[1]
+    hand.gainprm[0] *= k
+    hand.biasprm[1] *= k
+    hand.biasprm[2] *= k
     # The Franka hand's fingertip centre sits 0.1034 m along the hand's z axis (Franka datasheet).
     arm.body("hand").add_site(name="tcp", pos=[0, 0, 0.1034], size=[0.005] * 3, group=4)
     home = tuple(list(arm.key("home").qpos)[:7])

@@ -1,0 +1,81 @@
+"""GarbageNet's reach and grasp (sec. II-C, the `garbage_reach` and `garbage_grasp` states): a
+mobile manipulator's TCP taken to a top-down grasp by the whole-body impedance controller, in
+the paper's two sub-phases, then closed to a force and lifted.
+
+  1. base priority (w_base 1, w_arm 3, K 500 N/m): to a pre-grasp `pre_m` above the grasp;
+  2. arm priority (w_base 5, w_arm 1, K 1000 N/m): down onto the grasp, precisely;
+  3. close until each pad presses `force_n` (3 N in the paper), lift `lift_m` under arm priority,
+     and read the gripper: the robot believes what its pads and their gap say.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wastesort.grasp.candidate import Grasp
+from wastesort.grasp.hand import HandGeometry
+from wastesort.motion.control import rotation_error
+from wastesort.motion.wholebody import (
+    ARM_PRIORITY,
+    BASE_PRIORITY,
+    Reach,
+    WholeBodyController,
+    reach,
+)
+
+from .pick import flipped
+
+REACH_S = (4.0, 2.5)  # the two sub-phases' durations: quintic over 3/4, then settling
+REACH_TOL_M = (0.02, 0.006)  # the TCP this near its set-point ends a sub-phase early
+
+
+@dataclass(frozen=True)
+class WholeBodyPick:
+    reached: bool
+    holds: bool  # what the gripper senses after the lift: the robot decides on this
+    ee_error_m: float  # the TCP's distance from the grasp pose as the fingers close
+    phases: tuple[Reach, ...]
+    reason: str = ""
+
+
+def _nearer_turn(hand: HandGeometry, X_WG: np.ndarray, R_now: np.ndarray) -> np.ndarray:
+    """Of the grasp's two finger orders, the TCP pose that turns the wrist less from R_now."""
+    poses = [hand.X_WT(X_WG), hand.X_WT(flipped(X_WG))]
+    return min(poses, key=lambda X: float(np.linalg.norm(rotation_error(X[:3, :3], R_now))))
+
+
+def whole_body_pick(station, ctl: WholeBodyController, grasp: Grasp, hand: HandGeometry,
+                    force_n: float = 3.0, pre_m: float = 0.15, lift_m: float = 0.25,
+                    close_s: float = 1.0) -> WholeBodyPick:  # fmt: skip
+    d = station.scene.data
+    gripper = station.drive.gripper
+    ctl.reset(d)
+    X_grasp = _nearer_turn(hand, grasp.X_WG, ctl.X_WG(d)[:3, :3])
+    X_pre = X_grasp.copy()
+    X_pre[:3, 3] -= X_grasp[:3, 2] * pre_m
+    ctl.phase = BASE_PRIORITY
+    first = reach(station, ctl, X_pre, REACH_S[0], REACH_TOL_M[0])
+    ctl.phase = ARM_PRIORITY
+    second = reach(station, ctl, X_grasp, REACH_S[1], REACH_TOL_M[1])
+    err = float(np.linalg.norm(ctl.X_WG(d)[:3, 3] - X_grasp[:3, 3]))
+    if err > 0.03:
+        _hold_still(station, ctl)
+        return WholeBodyPick(False, False, err, (first, second), "the TCP did not reach the grasp")
+    gripper.close(force_n)
+    # The set-point stays at the grasp while the fingers close, until both pads press force_n.
+    reach(station, ctl, X_grasp, close_s, done=lambda: gripper.holds(d, force_n))
+    X_up = ctl.X_WG(d)
+    X_up[2, 3] += lift_m
+    reach(station, ctl, X_up, 1.2, 0.01)
+    _hold_still(station, ctl)
+    return WholeBodyPick(True, gripper.holds(d), err, (first, second))
+
+
+def _hold_still(station, ctl: WholeBodyController) -> None:
+    """Hand the arm back to the joint servo where it stands, the base stopped."""
+    d = station.scene.data
+    station.set_base_velocity((0.0, 0.0, 0.0))
+    ctl.reset(d)
+    station.drive.servo.hold(station.drive.state.q(d))

@@ -1,0 +1,130 @@
+"""The floor station's parts for its closed loop: the room's obstacles, the occupancy grid from
+the head camera, the base's paths, and the whole-body reach and grasp."""
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+
+from wastesort import stations
+from wastesort.errors import ConfigError
+from wastesort.motion.base_path import BaseLimits, inflate, reachable, velocity_toward
+from wastesort.sense.camera import RGBDCamera
+from wastesort.sense.occupancy import GridSpec, OccupancyGrid
+from wastesort.stations.floor import ITEM_OBSTACLE_GAP_M, _gap_to_box
+from wastesort.world.config_file import station_layout
+
+
+def _floor(seed=3, **changes):
+    return stations.build("floor", replace(station_layout("floor"), **changes), seed)
+
+
+@pytest.mark.parametrize(
+    "box, says",
+    [
+        ((0.3, 0.0, 0.4, 0.4, 0.5), "overlaps the robot's start"),
+        ((3.9, 0, 0.5, 0.5, 0.5), "outside"),
+    ],
+)
+def test_an_obstacle_on_the_robot_or_outside_the_room_is_refused_by_name(box, says):
+    layout = replace(station_layout("floor"), obstacles=(box,))
+    with pytest.raises(ConfigError, match=rf"obstacles\[0\].*{says}"):
+        layout.validate()
+
+
+def test_items_never_spawn_on_or_under_an_obstacle():
+    st = _floor(seed=11, random_obstacles=4, obstacles=((2.0, 0.0, 0.8, 0.8, 0.7),))
+    assert len(st.obstacles) == 5
+    for it in st.scene.items:
+        p = st.scene.p_W(it.id)
+        assert min(_gap_to_box(p, b) for b in st.obstacles) >= ITEM_OBSTACLE_GAP_M - 0.05
+
+
+def _head_frame(st, yaw):
+    d = st.scene.data
+    d.joint("base/yaw").qpos[0] = yaw
+    mujoco.mj_forward(st.scene.model, d)
+    cam = RGBDCamera(st.scene.model, "head", 320, 240)
+    try:
+        return cam.capture(d, st.scene.geom_item)
+    finally:
+        cam.close()
+
+
+def test_the_grid_marks_an_obstacle_ahead_occupied_and_the_floor_before_it_seen():
+    st = _floor(obstacles=((2.2, 0.0, 0.6, 0.6, 0.6),), items=1)
+    grid = OccupancyGrid(GridSpec(8.0))
+    assert grid.add(_head_frame(st, 0.0)) > 50
+    spec = grid.spec
+    (bx, by), (fx, fy), (sx, sy) = spec.index(np.array([[1.95, 0.0], [1.3, 0.0], [-2.0, 0.0]]))
+    assert grid.occupied[bx, by] and grid.seen[fx, fy] and not grid.occupied[fx, fy]
+    assert not grid.seen[sx, sy]  # behind the robot
+    free = np.ones_like(grid.seen)
+    before = grid.coverage(free)
+    grid.add(_head_frame(st, np.pi))
+    assert grid.seen[sx, sy] and grid.coverage(free) > before
+
+
+def test_a_path_keeps_the_base_off_the_inflated_obstacles_and_none_leads_into_a_closed_room():
+    spec = GridSpec(8.0)
+    blocked = np.zeros((spec.n, spec.n), bool)
+    blocked[[0, -1], :] = blocked[:, [0, -1]] = True
+    blocked[35:45, 10:70] = True  # a wall across the middle, open at both ends
+    free = ~inflate(blocked, 0.5, spec.cell)
+    r = reachable(spec, free, (-2.0, 0.0))
+    path = r.path_to(*spec.index(np.array([2.0, 0.0]))[0])
+    assert path is not None and len(path) >= 3
+    for a, b in zip(path[:-1], path[1:]):  # every point along each leg stays on free cells
+        for t in np.linspace(0, 1, 50):
+            ix, iy = spec.index(a + t * (b - a))[0]
+            assert free[ix, iy]
+    blocked[35:45, :] = True  # now closed off
+    r = reachable(spec, ~inflate(blocked, 0.5, spec.cell), (-2.0, 0.0))
+    assert r.path_to(*spec.index(np.array([2.0, 0.0]))[0]) is None
+
+
+def test_the_base_velocity_law_keeps_its_limits_and_turns_before_it_drives():
+    lim = BaseLimits(speed=1.0, turn_rate=1.0, accel=1.0)
+    v = velocity_toward(np.zeros(3), (5.0, 0.0), None, lim, v_now=1.0, dt=0.01)
+    assert np.hypot(*v[:2]) <= 1.0 + 1e-9 and abs(v[2]) <= 1.0
+    behind = velocity_toward(np.zeros(3), (-5.0, 0.0), None, lim, v_now=0.0, dt=0.01)
+    assert np.hypot(*behind[:2]) == 0.0 and abs(behind[2]) == pytest.approx(1.0)
+
+
+def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup_at_3_n():
+    from wastesort.grasp.candidate import GraspConstraints
+    from wastesort.grasp.hand import panda_hand
+    from wastesort.grasp.planners import plan
+    from wastesort.motion.wholebody import WholeBodyController
+    from wastesort.perceive.pipeline import by_nearness
+    from wastesort.runs.eyes import Eyes
+    from wastesort.skills.whole_body_pick import whole_body_pick
+
+    st = _floor(seed=3)
+    sc, d = st.scene, st.scene.data
+    cup = 3
+    assert sc.items[cup].kind == "plastic_cup"
+    p = sc.p_W(cup)
+    u = p[:2] / np.linalg.norm(p[:2])
+    for j, v in zip(
+        ("base/x", "base/y", "base/yaw"), (*(p[:2] - 0.95 * u), np.arctan2(u[1], u[0]))
+    ):
+        d.joint(j).qpos[0] = v
+    mujoco.mj_forward(sc.model, d)
+    st.run(0.3)
+    eyes = Eyes(st, "truth", "oracle", None, None, ("head",), "floor")
+    seen = eyes.look()
+    eyes.close()
+    obj = seen.objects[seen.items.index(cup)]
+    near = next(n for n in by_nearness(seen.objects, p) if n.object is obj)
+    cons = GraspConstraints(support=eyes.settings.support, viewpoint_W=eyes.p_W_eye)
+    got = plan("gpd", obj.p_W, panda_hand(), cons, near.sample_points_W, np.random.default_rng(0))
+    ctl = WholeBodyController(sc.model, st.arm)
+    out = whole_body_pick(st, ctl, got.best, panda_hand(), force_n=3.0, close_s=1.5)
+    assert out.reached and out.ee_error_m < 0.005
+    assert out.holds and st.drive.gripper.held_body(d) == sc.item_body[cup]
+    r = st.drive.gripper.read(d)
+    assert min(r.left_n, r.right_n) > 2.0  # the stiffer hand servo reaches about its 3 N
+    # Base priority moves the base more than arm priority does.
+    assert out.phases[0].base_share > out.phases[1].base_share + 0.1
