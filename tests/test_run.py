@@ -123,7 +123,7 @@ def test_the_conveyor_robot_decides_the_same_with_the_simulators_truth_hidden(mo
     "args, field",
     [
         (["--placement", "fling"], "placement"),
-        (["--station", "floor"], "station"),
+        (["--station", "garage"], "station"),
         (["--belt-speed", "3"], "belt_speed"),
         (["--model", "no_such.onnx"], "no_such.onnx"),
         (["--schedule", "random"], "schedule"),

@@ -445,7 +445,7 @@ def fit_grasp_scorer(
 @app.command("run")
 @user_errors
 def run_station(
-    station: str = typer.Option("conveyor", help="conveyor | pedestals"),
+    station: str = typer.Option("conveyor", help="conveyor | pedestals | floor"),
     placement: str | None = typer.Option(
         None, help="toss (the default) | place (pedestals: into the collection bin)"
     ),
@@ -486,16 +486,22 @@ def run_station(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """A station sorting closed-loop (the conveyor: what the belt brings; the pedestals: every
-    item on them), and how it went."""
+    item on them; the floor: a room to clean), and how it went."""
     from wastesort.perceive.vlm import VlmSettings
     from wastesort.runs.report import write_outputs
     from wastesort.runs.video import Video
 
-    if station not in ("conveyor", "pedestals"):
-        raise ConfigError("station", f"runs are built for conveyor and pedestals, not {station!r}")
+    if station not in ("conveyor", "pedestals", "floor"):
+        raise ConfigError("station", f"must be conveyor, pedestals or floor, not {station!r}")
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
     layout_file = None if config is None else str(config)
-    if station == "pedestals":
+    if station == "floor":
+        from wastesort.runs.floor import FloorRunConfig, run
+
+        placement = "trash"  # into the bins on its back
+        cfg = FloorRunConfig(seed, minutes, masks, classifier, vlm, layout_file=layout_file)
+        cameras = ("overview", "head")
+    elif station == "pedestals":
         from wastesort.runs.pedestals import PedestalsRunConfig, run
 
         placement = placement or "toss"

@@ -112,8 +112,8 @@ def velocity_toward(pose: np.ndarray, p_goal: np.ndarray, yaw_goal: float | None
                     limits: BaseLimits, v_now: float, dt: float) -> np.ndarray:  # fmt: skip
     """(ẋ, ẏ, yaw rate) in W taking the base from `pose` (x, y, yaw) to p_goal: straight at it at
     the speed that can still stop there (and ramped up from v_now), turning to face the way it
-    goes (or to yaw_goal in the last half metre, if given). It drives only while facing within
-    45° of its heading, so the head camera looks where the base goes."""
+    goes (or to yaw_goal in the last half metre, if given). Farther out it drives only while
+    facing within 45° of its heading, so the head camera looks where the base goes."""
     e = np.asarray(p_goal, float) - pose[:2]
     dist = float(np.linalg.norm(e))
     heading = float(np.arctan2(e[1], e[0])) if dist > 1e-6 else pose[2]
@@ -121,7 +121,7 @@ def velocity_toward(pose: np.ndarray, p_goal: np.ndarray, yaw_goal: float | None
     turn = wrap(face - pose[2])
     w = float(np.clip(2.5 * turn, -limits.turn_rate, limits.turn_rate))
     v = min(limits.speed, np.sqrt(2 * limits.accel * dist), v_now + limits.accel * dt, 2.0 * dist)
-    if abs(wrap(heading - pose[2])) > np.pi / 4 and dist > 0.05:
-        v = 0.0
+    if abs(wrap(heading - pose[2])) > np.pi / 4 and dist > 0.5:
+        v = 0.0  # the last half metre it may go any way: sideways or back onto its goal
     u = e / dist if dist > 1e-6 else np.zeros(2)
     return np.array([v * u[0], v * u[1], w])

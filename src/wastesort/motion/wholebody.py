@@ -44,7 +44,7 @@ base's Γ_v drives the admittance (1), integrated semi-implicitly to the command
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -308,10 +308,11 @@ class Reach:
 
 
 def reach(station, ctl: WholeBodyController, X_WG_target, seconds: float,
-          tol_m: float | None = None, done=None) -> Reach:  # fmt: skip
+          tol_m: float | None = None, done=None, base_guard=None) -> Reach:  # fmt: skip
     """Move the TCP to X_WG_target under `ctl`'s phase: the set-point on a quintic over the first
     3/4 of `seconds` (the paper's trajectories), then held. With `tol_m` it ends once the
-    set-point has arrived and the TCP is within tol_m of it; `done()` ends it at once. Each
+    set-point has arrived and the TCP is within tol_m of it; `done()` ends it at once.
+    `base_guard(v)` may cut the base's commanded velocity (ẋ, ẏ, yaw rate), near a wall say. Each
     share integrates the speed the base columns (‖J_v q̇_v‖) or arm columns (‖J_r q̇_r‖) give
     the TCP. The station's joint servo stands aside meanwhile."""
     m, d = station.scene.model, station.scene.data
@@ -331,6 +332,9 @@ def reach(station, ctl: WholeBodyController, X_WG_target, seconds: float,
             base += float(np.linalg.norm(J[:, :3] @ qd[:3])) * dt
             arm += float(np.linalg.norm(J[:, 3:] @ qd[3:])) * dt
             cmd = ctl.update(d, *_quintic(X0, X1, k * dt, T))
+            if base_guard is not None:
+                ctl.v_base = np.asarray(base_guard(cmd.base_velocity), float)
+                cmd = replace(cmd, base_velocity=ctl.v_base.copy())
             ctl.apply(d, cmd)
             station.step()
             if done is not None and done():

@@ -56,10 +56,12 @@ class Eyes:
         self.settings = PerceptionSettings(support=support_plane(st, station))
         self.looks = 0
         self.p_W_eye = None  # where the camera stood at the last look, with a single camera
+        self.frames: list = []
 
     def look(self) -> Seen:
         sc = self.st.scene
         frames = [c.capture(sc.data, sc.geom_item) for c in self.cameras]
+        self.frames = frames  # the last look's, for what else the robot builds from them
         if len(frames) == 1:
             self.p_W_eye = frames[0].X_WC[:3, 3].copy()
         seen = perceive(frames, self.masks, self.classifier, self.settings, seed=self.looks)

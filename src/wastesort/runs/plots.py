@@ -60,3 +60,35 @@ def plot_landings(lots: list[dict], bins: list[dict], out: Path) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+FATE_MARK = {"sorted": ("o", "C2"), "wrong_bin": ("s", "C1"), None: ("x", "C3")}
+
+
+def plot_floor_map(room: dict, lots: list[dict], out: Path) -> Path:
+    """Top-down: the walls, the obstacles, the path the base drove, and each item where it lay
+    at the start, marked by its fate (o right bin, s wrong bin, x left or lost)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    h = room["room"] / 2
+    ax.plot([-h, h, h, -h, -h], [-h, -h, h, h, -h], "k-", lw=2)
+    for x, y, sx, sy, _ in room["obstacles"]:
+        ax.add_patch(plt.Rectangle((x - sx / 2, y - sy / 2), sx, sy, color="0.55"))
+    path = np.asarray(room["path"])
+    if len(path):
+        ax.plot(path[:, 0], path[:, 1], "-", color="C0", lw=1, label="base path")
+        ax.plot(*path[0], "k^", ms=8)
+    for lot in lots:
+        p = room["starts"][lot["item"]]
+        mark, colour = FATE_MARK.get(lot.get("fate"), FATE_MARK[None])
+        ax.plot(p[0], p[1], mark, color=colour, ms=6)
+        ax.text(p[0] + 0.08, p[1] + 0.08, lot["kind"], fontsize=6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("room, base path, items by fate (o right bin, s wrong bin, x not)", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

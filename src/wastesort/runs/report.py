@@ -19,6 +19,7 @@ class RunResult:
     events: list[dict]
     lots: list[dict]
     bins: list[dict]  # the sorting bins: name, centre, size, yaw, for the landing plot
+    map: dict | None = None  # a mobile robot's room, obstacles and path driven, for its map
 
 
 def cycle_times(events: list[dict]) -> dict:
@@ -148,7 +149,7 @@ def bins_of(station, ledger: Ledger) -> list[dict]:
 def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
     """summary.json, lots.jsonl (each item's fate), the two plots, and the MP4 if recorded;
     events.jsonl was written as the run went."""
-    from .plots import plot_landings, plot_throughput
+    from .plots import plot_floor_map, plot_landings, plot_throughput
 
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [out_dir / "summary.json", out_dir / "lots.jsonl"]
@@ -156,7 +157,10 @@ def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
     files[1].write_text("".join(json.dumps(row) + "\n" for row in result.lots))
     files.append(plot_throughput(result.events, result.summary["sim_seconds"],
                                  out_dir / "throughput.png"))  # fmt: skip
-    files.append(plot_landings(result.lots, result.bins, out_dir / "landings.png"))
+    if result.bins:
+        files.append(plot_landings(result.lots, result.bins, out_dir / "landings.png"))
+    if result.map is not None:
+        files.append(plot_floor_map(result.map, result.lots, out_dir / "map.png"))
     if video is not None and video.frames:
         files.append(video.write(out_dir / "run.mp4"))
     return files

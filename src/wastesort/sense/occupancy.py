@@ -48,13 +48,16 @@ class OccupancyGrid:
         self.min_obstacle_z, self.max_z = min_obstacle_z, max_z
         self.max_range_m, self.stride = max_range_m, stride
 
-    def add(self, frame: RGBDFrame) -> int:
-        """Take in one depth frame (every `stride`-th pixel); returns the cells newly seen."""
+    def add(self, frame: RGBDFrame, own_xy=None, own_radius_m: float = 0.0) -> int:
+        """Take in one depth frame (every `stride`-th pixel); returns the cells newly seen. Points
+        within `own_radius_m` of `own_xy` are the robot's own body, and mark nothing."""
         mask = np.zeros(frame.depth.shape, bool)
         mask[:: self.stride, :: self.stride] = frame.depth[:: self.stride, :: self.stride] < (
             self.max_range_m)  # fmt: skip
         p = back_project(frame.depth, mask, frame.K, frame.X_WC)
         p = p[p[:, 2] < self.max_z]
+        if own_xy is not None:
+            p = p[np.linalg.norm(p[:, :2] - np.asarray(own_xy)[:2], axis=1) > own_radius_m]
         if not len(p):
             return 0
         ix, iy = self.spec.index(p).T

@@ -48,7 +48,7 @@ def _nearer_turn(hand: HandGeometry, X_WG: np.ndarray, R_now: np.ndarray) -> np.
 
 def whole_body_pick(station, ctl: WholeBodyController, grasp: Grasp, hand: HandGeometry,
                     force_n: float = 3.0, pre_m: float = 0.15, lift_m: float = 0.25,
-                    close_s: float = 1.0) -> WholeBodyPick:  # fmt: skip
+                    close_s: float = 1.0, base_guard=None) -> WholeBodyPick:  # fmt: skip
     d = station.scene.data
     gripper = station.drive.gripper
     ctl.reset(d)
@@ -56,19 +56,20 @@ def whole_body_pick(station, ctl: WholeBodyController, grasp: Grasp, hand: HandG
     X_pre = X_grasp.copy()
     X_pre[:3, 3] -= X_grasp[:3, 2] * pre_m
     ctl.phase = BASE_PRIORITY
-    first = reach(station, ctl, X_pre, REACH_S[0], REACH_TOL_M[0])
+    first = reach(station, ctl, X_pre, REACH_S[0], REACH_TOL_M[0], base_guard=base_guard)
     ctl.phase = ARM_PRIORITY
-    second = reach(station, ctl, X_grasp, REACH_S[1], REACH_TOL_M[1])
+    second = reach(station, ctl, X_grasp, REACH_S[1], REACH_TOL_M[1], base_guard=base_guard)
     err = float(np.linalg.norm(ctl.X_WG(d)[:3, 3] - X_grasp[:3, 3]))
     if err > 0.03:
         _hold_still(station, ctl)
         return WholeBodyPick(False, False, err, (first, second), "the TCP did not reach the grasp")
     gripper.close(force_n)
     # The set-point stays at the grasp while the fingers close, until both pads press force_n.
-    reach(station, ctl, X_grasp, close_s, done=lambda: gripper.holds(d, force_n))
+    reach(station, ctl, X_grasp, close_s, done=lambda: gripper.holds(d, force_n),
+          base_guard=base_guard)
     X_up = ctl.X_WG(d)
     X_up[2, 3] += lift_m
-    reach(station, ctl, X_up, 1.2, 0.01)
+    reach(station, ctl, X_up, 1.2, 0.01, base_guard=base_guard)
     _hold_still(station, ctl)
     return WholeBodyPick(True, gripper.holds(d), err, (first, second))
 

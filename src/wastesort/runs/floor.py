@@ -1,0 +1,548 @@
+"""GarbageNet's robot cleaning a room, closed-loop: its finite-state machine, each state logged.
+
+  explore — the base drives to the next viewpoint (frontier exploration on the occupancy grid
+            its head camera builds) and looks;
+  garbage_detected — an item seen: the base halts near it, looks again, and GPD plans a top-down
+            grasp on the head camera's cloud of it (a sparse cloud: closer, and again);
+  garbage_reach — the whole-body controller's two sub-phases, base priority then arm priority;
+  garbage_grasp — close to 3 N, lift, and read the gripper;
+  garbage_trash — the item into the bin of its label on the robot's back; back to explore.
+
+The run ends when the room is clean (no viewpoint left that would show unseen floor, nothing
+left in view to pick) or at `minutes`. The robot decides from its head camera, its joint and
+base odometry, its gripper's reading and its calibrated geometry (the room's size, its own
+bins); the books follow the simulator's truth beside it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from wastesort import stations
+from wastesort.errors import ConfigError
+from wastesort.grasp.candidate import GraspConstraints
+from wastesort.grasp.hand import panda_hand
+from wastesort.grasp.planners import plan
+from wastesort.motion.base_path import BaseLimits, inflate, reachable, velocity_toward, wrap
+from wastesort.motion.trajectory import plan_joint_move
+from wastesort.motion.wholebody import WholeBodyController
+from wastesort.perceive.pipeline import by_nearness
+from wastesort.perceive.vlm import VlmSettings
+from wastesort.sense.occupancy import GridSpec, OccupancyGrid
+from wastesort.skills.pick import follow
+from wastesort.skills.place import place
+from wastesort.skills.whole_body_pick import whole_body_pick
+from wastesort.toss.release import BinTarget
+from wastesort.world.config_file import station_layout
+from wastesort.world.parts import WALL_M
+
+from .eyes import Eyes
+from .ledger import EventLog, Ledger, fraction, lot_number, median, rate_per_hour
+from .report import RunResult, run_result, summarize
+
+STATE_OF_EVENT = {
+    "explore": "explore",
+    "garbage_detected": "garbage_detected",
+    "garbage_reach": "garbage_reach",
+    "garbage_grasp": "garbage_grasp",
+    "garbage_trash": "garbage_trash",
+}
+CONTROL_S = 0.05  # the base's velocity command is renewed this often
+STANDOFF_M = 0.95  # from the base's centre to the item when the reach starts
+CLOSER_M = 0.75  # … when a sparse cloud sends it closer
+SPARSE_POINTS = 60  # fewer cloud points than this on the item: move closer and look again
+MAX_TRIES = 3  # a grasp, then two retries
+SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
+VIEW_RANGE_M = (0.6, 3.0)  # floor the head camera sees well, ahead of the base
+MIN_GAIN_CELLS = 25  # a viewpoint that would show fewer unseen cells is not worth driving to
+HEADINGS = 8
+GUARD_M = 0.12  # the base stops closing on a wall or obstacle this near its footprint
+
+
+@dataclass
+class FloorRunConfig:
+    seed: int = 0
+    minutes: float = 10.0  # simulated
+    masks: str = "model"  # model | truth
+    classifier: str = "detector"  # detector | vlm | oracle
+    vlm: VlmSettings | None = None
+    grip_n: float = 3.0  # GarbageNet closes to 3 N
+    layout_file: str | None = None
+    layout_changes: dict = field(default_factory=dict)
+
+    def layout(self):
+        path = None if self.layout_file is None else Path(self.layout_file)
+        return replace(station_layout("floor", path), **self.layout_changes)
+
+    def validate(self) -> None:
+        if self.masks not in ("model", "truth"):
+            raise ConfigError("masks", f"must be model or truth, got {self.masks!r}")
+        if self.classifier not in ("detector", "vlm", "oracle"):
+            raise ConfigError(
+                "classifier", f"must be detector, vlm or oracle, got {self.classifier!r}"
+            )
+        if not self.minutes > 0:
+            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
+        if not self.grip_n > 0:
+            raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
+        self.layout().validate()
+
+
+@dataclass
+class Remembered:
+    """An item the robot has seen, where it saw it, with its label."""
+
+    p_W: np.ndarray
+    label: str
+    tries: int = 0
+    given_up: str = ""  # why the robot leaves it, once it does
+
+
+class FloorFlow:
+    """The floor's part in the books: every item on the floor at the start arrives then; an item
+    is in play while it lies on the floor; none leaves by itself."""
+
+    off_support = "off_floor"
+    belt_slow_s = 0.0
+    fallback_bin = None  # a material with no bin on the back stays a lot with no right bin
+
+    def __init__(self, station):
+        self.st = station
+        t = float(station.scene.data.time)
+        self._new = [(t, it.id) for it in station.scene.items]
+
+    def arrivals(self):
+        new, self._new = self._new, []
+        return new
+
+    def departures(self):
+        return []
+
+    def tick(self, d) -> None:
+        pass
+
+    def fallen(self, p) -> bool:
+        return False
+
+    def past_the_end(self, p) -> bool:
+        return False
+
+    def in_play(self, p) -> bool:
+        return bool(p[2] < 0.2)
+
+    def recycle(self, item: int) -> None:
+        pass
+
+
+class Collisions:
+    """Counts the base's chassis running into a wall, an obstacle or an item on the floor (each
+    new touch once), but the item it is picking: the books' watch, never the robot's."""
+
+    def __init__(self, st):
+        m = st.scene.model
+        self.m, self.d, self.sc = m, st.scene.data, st.scene
+        self.chassis = m.geom("base/chassis").id
+        self.statics = {g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and m.geom_type[g] != 0}
+        self.items = set(int(b) for b in st.scene.item_body)
+        self.low_z = st.layout.base_height - 0.05  # an item this low is on the floor, not on top
+        self.touching: set[int] = set()
+        self.count = 0
+        self.allowed: set[int] = set()
+
+    def __call__(self) -> None:
+        now = set()
+        for i in range(self.d.ncon):
+            g1, g2 = self.d.contact[i].geom
+            if self.chassis not in (g1, g2):
+                continue
+            other = g2 if g1 == self.chassis else g1
+            body = int(self.m.geom_bodyid[other])
+            if other in self.statics or (
+                body in self.items and body not in self.allowed
+                and self.d.xpos[body][2] < self.low_z
+            ):  # fmt: skip
+                now.add(body if body else -other)
+        self.count += len(now - self.touching)
+        self.touching = now
+
+
+class FloorRun:
+    def __init__(self, cfg: FloorRunConfig, model: Path | None, out_dir: Path | None,
+                 progress=None):  # fmt: skip
+        cfg.validate()
+        self.cfg = cfg
+        self.st = st = stations.build("floor", cfg.layout(), cfg.seed)
+        self.d = st.scene.data
+        self.t0 = float(self.d.time)
+        self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
+        self.ledger = Ledger(st, self.log, FloorFlow(st))
+        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, ("head",), "floor")
+        self.hand = panda_hand()
+        self.ctl = WholeBodyController(st.scene.model, st.arm)
+        lay = st.layout
+        self.limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
+        self.grid = OccupancyGrid(GridSpec(lay.room_size))
+        self.known: list[Remembered] = []
+        self.views: list[np.ndarray] = []  # (x, y, yaw) of every look
+        self.bins_B = _bin_targets_B(st)
+        self.r_base = float(np.hypot(*lay.base_footprint) / 2)
+        self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
+                      "idle_s": 0.0, "first_tries": 0, "first_try_held": 0}  # fmt: skip
+        self.ee_errors: list[float] = []
+        self.shares: tuple[list[float], list[float]] = ([], [])
+        self.path_W: list[np.ndarray] = [st.base_pose()[:2].copy()]
+        self.starts = [st.scene.p_W(it.id)[:2].round(3).tolist() for it in st.scene.items]
+        self.distance_m = 0.0
+        self.collisions = Collisions(st)
+        st.watchers.append(self.collisions)
+        self.ledger.keep_up(progress)
+        self.v_now = 0.0
+
+    # --- seeing -------------------------------------------------------------------------------
+
+    def look(self):
+        self.views.append(self.st.base_pose())
+        seen = self.eyes.look()
+        self.grid.add(self.eyes.frames[0], self.st.base_pose()[:2], self.r_base + 0.05)
+        for item in seen.items:
+            if item >= 0:
+                self.ledger.seen(item)
+        for o in seen.objects:
+            near = [k for k in self.known if np.linalg.norm((k.p_W - o.p_WO)[:2]) < SAME_ITEM_M]
+            if near:
+                near[0].p_W, near[0].label = o.p_WO.copy(), o.bin.value
+            else:
+                self.known.append(Remembered(o.p_WO.copy(), o.bin.value))
+        return seen
+
+    def blocked(self, except_p: np.ndarray | None = None) -> np.ndarray:
+        """Cells the base's centre must keep off: near a wall or obstacle it has seen, near an
+        item it remembers (but the one it goes to), or outside the room."""
+        spec = self.grid.spec
+        occ = self.grid.occupied.copy()
+        occ[[0, -1], :] = occ[:, [0, -1]] = True  # the room's walls: calibrated geometry
+        grid = inflate(occ, self.r_base + 0.08, spec.cell)
+        items = np.zeros_like(occ)
+        for k in self.known:
+            if k.given_up == "picked" or (except_p is not None and k.p_W is except_p):
+                continue
+            ix, iy = spec.index(k.p_W)[0]
+            items[ix, iy] = True
+        return grid | inflate(items, self.r_base + 0.1, spec.cell)
+
+    def base_guard(self):
+        """A cut on the whole-body controller's base velocity: within GUARD_M of its footprint
+        from a wall or obstacle it has seen, no motion toward it."""
+        spec = self.grid.spec
+        occ = self.grid.occupied.copy()
+        occ[[0, -1], :] = occ[:, [0, -1]] = True
+        dist = ndimage.distance_transform_edt(~occ) * spec.cell
+        gx, gy = np.gradient(dist)
+
+        def guard(v):
+            pose = self.st.base_pose()
+            ix, iy = spec.index(pose[:2])[0]
+            if dist[ix, iy] > self.r_base + GUARD_M:
+                return v
+            n = np.array([gx[ix, iy], gy[ix, iy]])  # away from the nearest blocked cell
+            n = n / max(np.linalg.norm(n), 1e-9)
+            v = np.array(v, float)
+            toward = -float(v[:2] @ n)
+            if toward > 0:
+                v[:2] += toward * n
+            return v
+
+        return guard
+
+    # --- driving ------------------------------------------------------------------------------
+
+    def drive_path(self, path: list[np.ndarray], yaw_goal: float | None, most_s: float = 30.0):
+        st = self.st
+        t_end = self.d.time + most_s
+        for i, p in enumerate(path[1:], 1):
+            last = i == len(path) - 1
+            while self.d.time < t_end:
+                pose = st.base_pose()
+                dist = float(np.linalg.norm(p - pose[:2]))
+                turn = 0.0 if yaw_goal is None else abs(wrap(yaw_goal - pose[2]))
+                if (not last and dist < 0.15) or (last and dist < 0.03 and turn < 0.05):
+                    break
+                v = velocity_toward(pose, p, yaw_goal if last else None, self.limits, self.v_now,
+                                    CONTROL_S)  # fmt: skip
+                self.v_now = float(np.hypot(*v[:2]))
+                st.set_base_velocity(v)
+                st.run(CONTROL_S)
+                now = st.base_pose()[:2]
+                self.distance_m += float(np.linalg.norm(now - self.path_W[-1]))
+                self.path_W.append(now.copy())
+        st.set_base_velocity((0.0, 0.0, 0.0))
+        self.v_now = 0.0
+        st.run(0.3)  # halt
+
+    def turn_to(self, yaw: float) -> None:
+        self.drive_path([self.st.base_pose()[:2], self.st.base_pose()[:2]], yaw, most_s=8.0)
+
+    def go_to(self, p_goal: np.ndarray, yaw: float, except_p=None) -> bool:
+        free = ~self.blocked(except_p)
+        r = reachable(self.grid.spec, free, self.st.base_pose()[:2])
+        path = r.path_to(*self.grid.spec.index(p_goal)[0])
+        if path is None:
+            return False
+        path = [self.st.base_pose()[:2], *path[1:-1], np.asarray(p_goal, float)[:2]]
+        self.drive_path(path, yaw)
+        return True
+
+    # --- exploring ----------------------------------------------------------------------------
+
+    def next_view(self):
+        """(cell centre, heading) of the reachable viewpoint that shows the most unseen floor for
+        the way to it, or None when none shows MIN_GAIN_CELLS."""
+        spec = self.grid.spec
+        free = ~self.blocked()
+        r = reachable(spec, free, self.st.base_pose()[:2])
+        unseen = ~self.grid.seen
+        n = spec.n
+        ix, iy = np.nonzero(np.isfinite(r.dist_m) & self.grid.seen)
+        if not len(ix):
+            return None
+        pick = np.random.default_rng([self.cfg.seed, self.eyes.looks]).permutation(len(ix))[:300]
+        ix, iy = ix[pick], iy[pick]
+        centres = spec.centre(ix, iy)
+        gx, gy = np.mgrid[0:n, 0:n]
+        cells = spec.centre(gx.ravel(), gy.ravel())
+        un = unseen.ravel()
+        half_fov = np.radians(35.0)
+        best, best_score = None, 0.0
+        for c, dist in zip(centres, r.dist_m[ix, iy]):
+            rel = cells - c
+            rng = np.hypot(rel[:, 0], rel[:, 1])
+            ring = (rng > VIEW_RANGE_M[0]) & (rng < VIEW_RANGE_M[1]) & un
+            if ring.sum() < MIN_GAIN_CELLS:
+                continue
+            ang = np.arctan2(rel[ring, 1], rel[ring, 0])
+            for h in np.linspace(-np.pi, np.pi, HEADINGS, endpoint=False):
+                if any(np.linalg.norm(c - v[:2]) < 0.7 and abs(wrap(h - v[2])) < np.pi / 4
+                       for v in self.views):  # fmt: skip
+                    continue  # looked from about here this way already: what it missed is hidden
+                gain = int((np.abs((ang - h + np.pi) % (2 * np.pi) - np.pi) < half_fov).sum())
+                score = gain / (1.0 + dist)
+                if gain >= MIN_GAIN_CELLS and score > best_score:
+                    best, best_score = (c, float(h)), score
+        return best
+
+    def explore(self) -> bool:
+        """One exploring step: look round where it stands at the start, else to the next
+        viewpoint and look. False when no viewpoint is left."""
+        self.log.add(self.d.time, "explore")
+        if self.eyes.looks == 0:
+            for k in range(4):
+                self.turn_to(k * np.pi / 2)
+                self.look()
+            return True
+        view = self.next_view()
+        if view is None:
+            return False
+        if not self.go_to(view[0], view[1]):
+            return False
+        self.look()
+        return True
+
+    # --- picking ------------------------------------------------------------------------------
+
+    def next_item(self) -> Remembered | None:
+        p = self.st.base_pose()[:2]
+        todo = [k for k in self.known if not k.given_up]
+        return min(todo, key=lambda k: np.linalg.norm(k.p_W[:2] - p), default=None)
+
+    def approach(self, k: Remembered, standoff: float) -> bool:
+        """Drive to a standoff from k facing it, by the shortest free way."""
+        p_here = self.st.base_pose()[:2]
+        u0 = np.arctan2(*(p_here - k.p_W[:2])[::-1])
+        for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
+            a = u0 + off
+            p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
+            if self.go_to(p, float(a + np.pi), except_p=k.p_W):
+                return True
+        return False
+
+    def pick(self, k: Remembered) -> None:
+        d = self.d
+        self.log.add(d.time, "garbage_detected", label=k.label, p_W=np.round(k.p_W, 3).tolist())
+        if k.label not in self.bins_B:
+            k.given_up = f"no bin on the robot for {k.label}"
+            self.log.add(d.time, "skip", reason=k.given_up)
+            return
+        for standoff in (STANDOFF_M, CLOSER_M):
+            if not self.approach(k, standoff):
+                k.given_up = "no base pose it can drive to reaches it"
+                self.log.add(d.time, "skip", reason=k.given_up)
+                return
+            seen = self.look()
+            target = self._matching(seen, k)
+            if target is None:
+                k.given_up = "not seen again where it was"
+                self.log.add(d.time, "lost", reason=k.given_up)
+                return
+            if len(target.sample_points_W) >= SPARSE_POINTS:
+                break
+            self.log.add(d.time, "sparse_cloud", points=len(target.sample_points_W))
+        others = [o.p_W for o in seen.objects if o is not target.object]
+        cons = GraspConstraints(support=self.eyes.settings.support, viewpoint_W=self.eyes.p_W_eye,
+                                obstacles_W=np.vstack(others) if others else None)  # fmt: skip
+        got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
+                   rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
+        if got.best is None:
+            k.tries += 1
+            self.log.add(d.time, "no_grasp", reason=got.reason)
+            self._give_up_if_tried(k)
+            return
+        item = seen.items[next(i for i, o in enumerate(seen.objects) if o is target.object)]
+        lot = self.ledger.lot_of(item) if item >= 0 else None
+        self.log.add(d.time, "garbage_reach", lot=lot_number(lot), label=k.label)
+        self.stats["grasps_attempted"] += 1
+        first = k.tries == 0
+        self.stats["first_tries"] += first
+        if lot is not None:
+            lot.grasps += 1
+        self.collisions.allowed = {int(self.st.scene.item_body[item])} if item >= 0 else set()
+        out = whole_body_pick(self.st, self.ctl, got.best, self.hand, self.cfg.grip_n,
+                              base_guard=self.base_guard())  # fmt: skip
+        self.collisions.allowed = set()
+        self.log.add(d.time, "garbage_grasp", lot=lot_number(lot), holds=out.holds,
+                     ee_error_mm=round(1e3 * out.ee_error_m, 1))  # fmt: skip
+        if out.reached:
+            self.ee_errors.append(out.ee_error_m)
+            self.shares[0].append(out.phases[0].base_share)
+            self.shares[1].append(out.phases[1].base_share)
+        k.tries += 1
+        if not out.holds:
+            self.st.drive.gripper.open(d)
+            self.to_ready()
+            self._give_up_if_tried(k)
+            return
+        self.stats["grasps_succeeded"] += 1
+        self.stats["first_try_held"] += first
+        self.trash(k, lot)
+
+    def _matching(self, seen, k: Remembered):
+        for n in by_nearness(seen.objects, k.p_W):
+            if np.linalg.norm((n.object.p_WO - k.p_W)[:2]) < SAME_ITEM_M:
+                k.p_W = n.object.p_WO.copy()
+                return n
+        return None
+
+    def _give_up_if_tried(self, k: Remembered) -> None:
+        if k.tries >= MAX_TRIES:
+            k.given_up = f"{k.tries} grasps failed"
+            self.log.add(self.d.time, "skip", reason=k.given_up)
+
+    def trash(self, k: Remembered, lot) -> None:
+        d = self.d
+        self.log.add(d.time, "garbage_trash", lot=lot_number(lot), bin=k.label)
+        res = place(self.st, None, self.bins_B[k.label], above_m=0.1, open_s=0.6)
+        if res.placed and res.held_at_open:
+            self.stats["released"] += 1
+            k.given_up = "picked"
+            if lot is not None:
+                self.ledger.released(lot, f"bin_{k.label}", k.label)
+        else:
+            self.stats["dropped"] += 1
+            self.st.drive.gripper.open(d)
+            if lot is not None:
+                self.ledger.dropped(lot)
+            self.log.add(d.time, "dropped", lot=lot_number(lot), reason=res.reason or "slipped")
+        self.to_ready()
+
+    def to_ready(self) -> None:
+        drive = self.st.drive
+        q = drive.state.q(self.d)
+        q_ready = np.asarray(self.st.layout.arm_ready, float)
+        move = plan_joint_move(q, q_ready, drive.limits_for(q, q_ready), 0.8)
+        if move.ok:
+            follow(self.st, move, settle_s=0.1)
+
+    # --- the books ----------------------------------------------------------------------------
+
+    def free_floor(self) -> np.ndarray:
+        """The floor truly free (inside the walls, off the obstacles), for the coverage figure."""
+        spec = self.grid.spec
+        gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
+        c = spec.centre(gx, gy)
+        half = self.st.layout.room_size / 2 - 0.05
+        free = (np.abs(c[..., 0]) < half) & (np.abs(c[..., 1]) < half)
+        for x, y, sx, sy, _ in self.st.obstacles:
+            free &= ~((np.abs(c[..., 0] - x) < sx / 2) & (np.abs(c[..., 1] - y) < sy / 2))
+        return free
+
+    def finish(self, wall_s: float) -> RunResult:
+        self.ledger.wait_for_landings()
+        self.eyes.close()
+        self.log.close()
+        cfg, lots = self.cfg, self.ledger.lots
+        c = self.ledger.counts()
+        settings = {"seed": cfg.seed, "classifier": cfg.classifier, "masks": cfg.masks}
+        sim_s = self.d.time - self.t0
+        held, tried = self.stats["grasps_succeeded"], self.stats["grasps_attempted"]
+        extras = {
+            "items_total": len(lots),
+            "items_collected": c["sorted"] + c["wrong_bin"],
+            "collection_rate": fraction(c["sorted"], len(lots)),
+            "grasp_success_first_try": fraction(self.stats["first_try_held"],
+                                                self.stats["first_tries"]),  # fmt: skip
+            "grasp_success": fraction(held, tried),
+            "items_per_hour": rate_per_hour(c["sorted"], sim_s),
+            "coverage": round(self.grid.coverage(self.free_floor()), 3),
+            "distance_driven_m": round(self.distance_m, 2),
+            "collisions": self.collisions.count,
+            "ee_error_mm_median_at_grasp": None if not self.ee_errors else round(
+                1e3 * float(np.median(self.ee_errors)), 2),  # fmt: skip
+            "base_share_reach_phase1": median(self.shares[0], 3),
+            "base_share_reach_phase2": median(self.shares[1], 3),
+            "skipped": [k.given_up for k in self.known if k.given_up not in ("", "picked")],
+        }
+        summary = summarize("floor", settings, self.ledger, self.stats, sim_s, wall_s,
+                            self.st.drive.servo.demand, extras)  # fmt: skip
+        summary |= self.eyes.report()
+        result = run_result(self.st, self.ledger, self.log.events, summary, self.t0,
+                            STATE_OF_EVENT, "explore")  # fmt: skip
+        result.bins.clear()  # the bins ride on the base: the landing plot has no fixed frame
+        result.map = {"room": self.st.layout.room_size, "obstacles": self.st.obstacles,
+                      "path": np.array(self.path_W).round(3).tolist(),
+                      "starts": self.starts}  # fmt: skip
+        return result
+
+
+def _bin_targets_B(st) -> dict[str, BinTarget]:
+    """The bins on the robot's back by the label they take, as targets in the base frame B
+    (where the arm's IK works): each opening's centre at rim height, from the bins' mounting on
+    the base (calibrated geometry)."""
+    m = st.scene.model
+    out = {}
+    for b in st.scene.bins:
+        p_B = np.array(m.body(b.body).pos, float) + [0.0, 0.0, b.size[2]]
+        half = tuple(b.size[k] / 2 - WALL_M - 0.04 for k in (0, 1))
+        out[b.bin.value] = BinTarget(p_B, 0.0, half)
+    return out
+
+
+def run(cfg: FloorRunConfig, model: Path | None = None, out_dir: Path | None = None,
+        progress=None, video=None) -> RunResult:  # fmt: skip
+    """One episode; `video` (a `Video`) records it; `progress(seconds)` as simulated time goes."""
+    wall0 = time.perf_counter()
+    r = FloorRun(cfg, model, out_dir, progress)
+    if video is not None:
+        r.st.watchers.append(lambda: video.step(r.st))
+    end = r.t0 + 60.0 * cfg.minutes
+    while r.d.time < end:
+        r.ledger.sync()
+        k = r.next_item()
+        if k is not None:
+            r.pick(k)
+        elif not r.explore():
+            break
+    return r.finish(time.perf_counter() - wall0)

@@ -1,0 +1,75 @@
+"""The floor station's closed loop (GarbageNet): explore, detect, reach, grasp, trash."""
+
+import pytest
+
+from test_cli import wastesort
+from wastesort.runs.floor import STATE_OF_EVENT, FloorRunConfig, run
+
+KEYS = [
+    "station",
+    "seed",
+    "classifier",
+    "masks",
+    "sim_seconds",
+    "wall_seconds",
+    "items_total",
+    "items_seen",
+    "items_collected",
+    "landed_correct",
+    "landed_wrong",
+    "missed_bins",
+    "dropped",
+    "collection_rate",
+    "sort_accuracy",
+    "grasps_attempted",
+    "grasp_success_first_try",
+    "grasp_success",
+    "items_per_hour",
+    "coverage",
+    "distance_driven_m",
+    "collisions",
+    "ee_error_mm_median_at_grasp",
+    "base_share_reach_phase1",
+    "base_share_reach_phase2",
+    "time_budget_s",
+]
+
+
+@pytest.fixture(scope="module")
+def small_room():
+    cfg = FloorRunConfig(seed=3, minutes=2.5, masks="truth", classifier="oracle",
+                         layout_changes={"items": 3})  # fmt: skip
+    return run(cfg)
+
+
+def test_the_robot_explores_picks_and_trashes_with_every_state_logged(small_room):
+    s, events = small_room.summary, small_room.events
+    assert all(k in s for k in KEYS)
+    names = [e["event"] for e in events]
+    assert names[0] == "explore"
+    for state in STATE_OF_EVENT:
+        assert state in names
+    assert s["landed_correct"] >= 1 and s["landed_wrong"] == 0
+    assert s["landed_correct"] <= s["grasps_succeeded"] <= s["grasps_attempted"]
+    assert s["collisions"] == 0 and s["coverage"] > 0.5 and s["distance_driven_m"] > 1.0
+    assert s["ee_error_mm_median_at_grasp"] < 10.0
+    assert sum(s["time_budget_s"].values()) == pytest.approx(s["sim_seconds"], abs=0.05)
+    # Every lot in a bin is in the one on the robot's back its material goes to.
+    for lot in small_room.lots:
+        if lot["fate"] == "sorted":
+            assert lot["landed_in"] == f"bin_{lot['bin']}"
+
+
+def test_the_floor_run_writes_its_map(small_room, tmp_path):
+    from wastesort.runs.report import write_outputs
+
+    files = write_outputs(small_room, tmp_path)
+    assert (tmp_path / "map.png") in files and (tmp_path / "map.png").stat().st_size > 10_000
+
+
+def test_an_obstacle_on_the_robots_start_gets_one_line_and_exit_2(tmp_path):
+    cfg = tmp_path / "room.toml"
+    cfg.write_text("obstacles = [[0.3, 0.0, 0.4, 0.4, 0.5]]\n")
+    p = wastesort("run", "--station", "floor", "--minutes", "0.1", "--config", str(cfg))
+    assert p.returncode == 2
+    assert "obstacles[0]" in p.stderr and len(p.stderr.strip().splitlines()) == 1
