@@ -827,14 +827,20 @@ def bench_run(
     from wastesort.runs.conveyor import RunConfig
     from wastesort.runs.pedestals import PedestalsRunConfig
 
-    if station not in ("conveyor", "pedestals"):
-        raise ConfigError("station", f"runs are built for conveyor and pedestals, not {station!r}")
+    if station not in ("conveyor", "pedestals", "floor"):
+        raise ConfigError("station", f"must be conveyor, pedestals or floor, not {station!r}")
     if classifier == "vlm":
         raise ConfigError(
             "classifier", "bench run takes detector or oracle; vlm runs one at a time"
         )
     layout_file = None if config is None else str(config)
-    if station == "pedestals":
+    if station == "floor":
+        from wastesort.runs.floor import FloorRunConfig
+
+        placement = placement or ["trash"]
+        cfg = FloorRunConfig(minutes=minutes, masks=masks, classifier=classifier, items=items,
+                             layout_file=layout_file)  # fmt: skip
+    elif station == "pedestals":
         placement = placement or ["toss", "place"]
         cfg = PedestalsRunConfig(throw=throw, minutes=minutes, items=items, classifier=classifier,
                                  masks=masks, picker=picker or "antipodal",

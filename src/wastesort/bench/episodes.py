@@ -19,7 +19,7 @@ from scipy import stats
 
 from wastesort.errors import ConfigError
 from wastesort.perceive.tracking import fit_offset
-from wastesort.runs import conveyor, pedestals
+from wastesort.runs import conveyor, floor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
 from wastesort.runs.ledger import fraction
 
@@ -29,8 +29,17 @@ MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accur
             "sort_accuracy", "wall_seconds")  # fmt: skip
 
 
+# The floor robot's own measures, besides the books' rates.
+FLOOR_MEASURES = ("collection_rate", "grasp_success_first_try", "grasp_success",
+                  "items_per_hour", "coverage", "distance_driven_m",
+                  "ee_error_mm_median_at_grasp", "base_share_reach_phase1",
+                  "base_share_reach_phase2")  # fmt: skip
+
+
 def _loop(cfg):
     """The closed loop a run's configuration is for: its module (with `run` and `PLACEMENTS`)."""
+    if isinstance(cfg, floor.FloorRunConfig):
+        return floor
     return pedestals if isinstance(cfg, pedestals.PedestalsRunConfig) else conveyor
 
 
@@ -39,7 +48,7 @@ class EpisodeBench:
     episodes: int = 4
     seed: int = 7000
     placements: tuple[str, ...] = ("toss", "place")
-    run: RunConfig | pedestals.PedestalsRunConfig = RunConfig()
+    run: RunConfig | pedestals.PedestalsRunConfig | floor.FloorRunConfig = RunConfig()
 
     def validate(self) -> None:
         if self.episodes < 1:
@@ -171,9 +180,19 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         for name, k, of in (("toss_accuracy", hit, n), ("sort_accuracy", right, landed)):
             out[p][f"{name}_pooled"] = fraction(k, of)
             out[p][f"{name}_pooled_ci95"] = list(wilson95(k, of))
-        for k in ("items_total", "unstable_after_release"):  # the pedestals' own counts
+        for k in ("items_total", "unstable_after_release", "collisions", "first_tries",
+                  "first_tries_held"):  # the pedestals' and the floor's own counts  # fmt: skip
             if mine and k in mine[0]:
                 out[p][k] = int(sum(r[k] for r in mine))
+        if isinstance(cfg, floor.FloorRunConfig):
+            out[p] |= {k: mean_ci95([r[k] for r in mine]) for k in FLOOR_MEASURES}
+            for name, k, of in (("collection_rate", right, out[p]["items_total"]),
+                                ("grasp_success_first_try", out[p]["first_tries_held"],
+                                 out[p]["first_tries"]),
+                                ("grasp_success", out[p]["grasps_succeeded"],
+                                 out[p]["grasps_attempted"])):  # fmt: skip
+                out[p][f"{name}_pooled"] = fraction(k, of)
+                out[p][f"{name}_pooled_ci95"] = list(wilson95(k, of))
     if "toss" in out and "place" in out:
         t, pl = out["toss"]["sorted_per_hour"]["mean"], out["place"]["sorted_per_hour"]["mean"]
         out["toss_over_place"] = round(t / pl, 3) if t is not None and pl else None

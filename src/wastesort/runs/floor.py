@@ -61,7 +61,11 @@ SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
 VIEW_RANGE_M = (0.6, 3.0)  # floor the head camera sees well, ahead of the base
 MIN_GAIN_CELLS = 25  # a viewpoint that would show fewer unseen cells is not worth driving to
 HEADINGS = 8
+RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
 GUARD_M = 0.12  # the base stops closing on a wall or obstacle this near its footprint
+
+
+PLACEMENTS = ("trash",)  # into the bins on the robot's back
 
 
 @dataclass
@@ -73,13 +77,18 @@ class FloorRunConfig:
     vlm: VlmSettings | None = None
     grip_n: float = 3.0  # GarbageNet closes to 3 N
     layout_file: str | None = None
+    placement: str = "trash"
+    items: int | None = None  # the room's item count, if not the layout's
     layout_changes: dict = field(default_factory=dict)
 
     def layout(self):
         path = None if self.layout_file is None else Path(self.layout_file)
-        return replace(station_layout("floor", path), **self.layout_changes)
+        changes = self.layout_changes | ({} if self.items is None else {"items": self.items})
+        return replace(station_layout("floor", path), **changes)
 
     def validate(self) -> None:
+        if self.placement not in PLACEMENTS:
+            raise ConfigError("placement", f"the floor robot trashes; got {self.placement!r}")
         if self.masks not in ("model", "truth"):
             raise ConfigError("masks", f"must be model or truth, got {self.masks!r}")
         if self.classifier not in ("detector", "vlm", "oracle"):
@@ -101,6 +110,7 @@ class Remembered:
     label: str
     tries: int = 0
     given_up: str = ""  # why the robot leaves it, once it does
+    failed: list = field(default_factory=list)  # grasp centres, from the item, that held nothing
 
 
 class FloorFlow:
@@ -396,9 +406,10 @@ class FloorRun:
                                 obstacles_W=np.vstack(others) if others else None)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
-        if got.best is None:
+        grasp = _untried(got.grasps, k, target.object.p_WO)
+        if grasp is None:
             k.tries += 1
-            self.log.add(d.time, "no_grasp", reason=got.reason)
+            self.log.add(d.time, "no_grasp", reason=got.reason or "every grasp found was tried")
             self._give_up_if_tried(k)
             return
         item = seen.items[next(i for i, o in enumerate(seen.objects) if o is target.object)]
@@ -410,7 +421,7 @@ class FloorRun:
         if lot is not None:
             lot.grasps += 1
         self.collisions.allowed = {int(self.st.scene.item_body[item])} if item >= 0 else set()
-        out = whole_body_pick(self.st, self.ctl, got.best, self.hand, self.cfg.grip_n,
+        out = whole_body_pick(self.st, self.ctl, grasp, self.hand, self.cfg.grip_n,
                               base_guard=self.base_guard())  # fmt: skip
         self.collisions.allowed = set()
         self.log.add(d.time, "garbage_grasp", lot=lot_number(lot), holds=out.holds,
@@ -421,6 +432,7 @@ class FloorRun:
             self.shares[1].append(out.phases[1].base_share)
         k.tries += 1
         if not out.holds:
+            k.failed.append(grasp.X_WG[:3, 3] - target.object.p_WO)
             self.st.drive.gripper.open(d)
             self.to_ready()
             self._give_up_if_tried(k)
@@ -495,6 +507,8 @@ class FloorRun:
             "grasp_success_first_try": fraction(self.stats["first_try_held"],
                                                 self.stats["first_tries"]),  # fmt: skip
             "grasp_success": fraction(held, tried),
+            "first_tries": self.stats["first_tries"],
+            "first_tries_held": self.stats["first_try_held"],
             "items_per_hour": rate_per_hour(c["sorted"], sim_s),
             "coverage": round(self.grid.coverage(self.free_floor()), 3),
             "distance_driven_m": round(self.distance_m, 2),
@@ -515,6 +529,16 @@ class FloorRun:
                       "path": np.array(self.path_W).round(3).tolist(),
                       "starts": self.starts}  # fmt: skip
         return result
+
+
+def _untried(grasps, k: Remembered, p_WO: np.ndarray):
+    """The best-ranked grasp whose centre, taken relative to the item, is not within
+    RETRY_APART_M of one that held nothing: a retry tries another part of the item."""
+    for g in grasps:
+        rel = g.X_WG[:3, 3] - p_WO
+        if all(np.linalg.norm(rel - f) > RETRY_APART_M for f in k.failed):
+            return g
+    return None
 
 
 def _bin_targets_B(st) -> dict[str, BinTarget]:

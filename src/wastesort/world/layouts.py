@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from wastesort.errors import ConfigError
-from wastesort.world.taxonomy import KINDS, material_of, parse_bin
+from wastesort.world.taxonomy import KINDS, Bin, bin_of, material_of, parse_bin
 
 
 @dataclass
@@ -209,6 +209,10 @@ class PedestalsLayout:
         self.camera.validate()
 
 
+# GarbageNet sorts three materials into the three bins on its back: its room holds those.
+GARBAGENET_KINDS = tuple(k for k in KINDS if bin_of(k) in (Bin.PAPER, Bin.METAL, Bin.PLASTIC))
+
+
 @dataclass
 class FloorLayout:
     """GarbageNet's station: a Panda on a planar base, bins on its back, garbage on the floor."""
@@ -216,7 +220,7 @@ class FloorLayout:
     room_size: float = 8.0
     floor_texture: str = "random"  # tiles | pavement | grass | random
     items: int = 10
-    kinds: tuple[str, ...] = KINDS
+    kinds: tuple[str, ...] = GARBAGENET_KINDS
     base_footprint: tuple[float, float] = (0.72, 0.61)  # Summit-XL-sized
     base_height: float = 0.40
     clear_radius: float = 1.0  # no garbage spawns this close to the robot's start
