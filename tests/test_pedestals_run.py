@@ -139,7 +139,7 @@ def _cli(*args):
         (["--station", "pedestals", "--picker", "suction"], "picker"),
         (["--station", "pedestals", "--placement", "fling"], "placement"),
         (["--station", "pedestals", "--throw", "line"], "throw"),
-        (["--station", "floor"], "station"),
+        (["--station", "moon"], "station"),
     ],
 )
 def test_bad_pedestal_run_options_are_one_line_naming_the_field(args, field):

@@ -21,19 +21,19 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from wastesort import stations
 from wastesort.errors import ConfigError
 from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import panda_hand
 from wastesort.grasp.planners import plan
-from wastesort.motion.base_path import BaseLimits, inflate, reachable, velocity_toward, wrap
+from wastesort.motion.base_path import BaseLimits
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.motion.wholebody import WholeBodyController
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.sense.occupancy import GridSpec, OccupancyGrid
+from wastesort.skills.navigate import Navigator
 from wastesort.skills.pick import follow
 from wastesort.skills.place import place
 from wastesort.skills.whole_body_pick import whole_body_pick
@@ -41,8 +41,9 @@ from wastesort.toss.release import BinTarget
 from wastesort.world.config_file import station_layout
 from wastesort.world.parts import WALL_M
 
+from .collisions import Collisions
 from .eyes import Eyes
-from .ledger import EventLog, Ledger, fraction, lot_number, median, rate_per_hour
+from .ledger import EventLog, FloorFlow, Ledger, fraction, lot_number, median, rate_per_hour
 from .report import RunResult, run_result, summarize
 
 STATE_OF_EVENT = {
@@ -52,17 +53,12 @@ STATE_OF_EVENT = {
     "garbage_grasp": "garbage_grasp",
     "garbage_trash": "garbage_trash",
 }
-CONTROL_S = 0.05  # the base's velocity command is renewed this often
 STANDOFF_M = 0.95  # from the base's centre to the item when the reach starts
 CLOSER_M = 0.75  # … when a sparse cloud sends it closer
 SPARSE_POINTS = 60  # fewer cloud points than this on the item: move closer and look again
 MAX_TRIES = 3  # a grasp, then two retries
 SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
-VIEW_RANGE_M = (0.6, 3.0)  # floor the head camera sees well, ahead of the base
-MIN_GAIN_CELLS = 25  # a viewpoint that would show fewer unseen cells is not worth driving to
-HEADINGS = 8
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
-GUARD_M = 0.12  # the base stops closing on a wall or obstacle this near its footprint
 
 
 PLACEMENTS = ("trash",)  # into the bins on the robot's back
@@ -113,74 +109,6 @@ class Remembered:
     failed: list = field(default_factory=list)  # grasp centres, from the item, that held nothing
 
 
-class FloorFlow:
-    """The floor's part in the books: every item on the floor at the start arrives then; an item
-    is in play while it lies on the floor; none leaves by itself."""
-
-    off_support = "off_floor"
-    belt_slow_s = 0.0
-    fallback_bin = None  # a material with no bin on the back stays a lot with no right bin
-
-    def __init__(self, station):
-        self.st = station
-        t = float(station.scene.data.time)
-        self._new = [(t, it.id) for it in station.scene.items]
-
-    def arrivals(self):
-        new, self._new = self._new, []
-        return new
-
-    def departures(self):
-        return []
-
-    def tick(self, d) -> None:
-        pass
-
-    def fallen(self, p) -> bool:
-        return False
-
-    def past_the_end(self, p) -> bool:
-        return False
-
-    def in_play(self, p) -> bool:
-        return bool(p[2] < 0.2)
-
-    def recycle(self, item: int) -> None:
-        pass
-
-
-class Collisions:
-    """Counts the base's chassis running into a wall, an obstacle or an item on the floor (each
-    new touch once), but the item it is picking: the books' watch, never the robot's."""
-
-    def __init__(self, st):
-        m = st.scene.model
-        self.m, self.d, self.sc = m, st.scene.data, st.scene
-        self.chassis = m.geom("base/chassis").id
-        self.statics = {g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and m.geom_type[g] != 0}
-        self.items = set(int(b) for b in st.scene.item_body)
-        self.low_z = st.layout.base_height - 0.05  # an item this low is on the floor, not on top
-        self.touching: set[int] = set()
-        self.count = 0
-        self.allowed: set[int] = set()
-
-    def __call__(self) -> None:
-        now = set()
-        for i in range(self.d.ncon):
-            g1, g2 = self.d.contact[i].geom
-            if self.chassis not in (g1, g2):
-                continue
-            other = g2 if g1 == self.chassis else g1
-            body = int(self.m.geom_bodyid[other])
-            if other in self.statics or (
-                body in self.items and body not in self.allowed
-                and self.d.xpos[body][2] < self.low_z
-            ):  # fmt: skip
-                now.add(body if body else -other)
-        self.count += len(now - self.touching)
-        self.touching = now
-
-
 class FloorRun:
     def __init__(self, cfg: FloorRunConfig, model: Path | None, out_dir: Path | None,
                  progress=None):  # fmt: skip
@@ -195,28 +123,25 @@ class FloorRun:
         self.hand = panda_hand()
         self.ctl = WholeBodyController(st.scene.model, st.arm)
         lay = st.layout
-        self.limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
         self.grid = OccupancyGrid(GridSpec(lay.room_size))
-        self.known: list[Remembered] = []
-        self.views: list[np.ndarray] = []  # (x, y, yaw) of every look
-        self.bins_B = _bin_targets_B(st)
         self.r_base = float(np.hypot(*lay.base_footprint) / 2)
+        limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
+        self.nav = Navigator(st, self.grid, limits, self.r_base)
+        self.known: list[Remembered] = []
+        self.bins_B = _bin_targets_B(st)
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "first_tries": 0, "first_try_held": 0}  # fmt: skip
         self.ee_errors: list[float] = []
         self.shares: tuple[list[float], list[float]] = ([], [])
-        self.path_W: list[np.ndarray] = [st.base_pose()[:2].copy()]
         self.starts = [st.scene.p_W(it.id)[:2].round(3).tolist() for it in st.scene.items]
-        self.distance_m = 0.0
         self.collisions = Collisions(st)
         st.watchers.append(self.collisions)
         self.ledger.keep_up(progress)
-        self.v_now = 0.0
 
     # --- seeing -------------------------------------------------------------------------------
 
     def look(self):
-        self.views.append(self.st.base_pose())
+        self.nav.views.append(self.st.base_pose())
         seen = self.eyes.look()
         self.grid.add(self.eyes.frames[0], self.st.base_pose()[:2], self.r_base + 0.05)
         for item in seen.items:
@@ -230,120 +155,9 @@ class FloorRun:
                 self.known.append(Remembered(o.p_WO.copy(), o.bin.value))
         return seen
 
-    def blocked(self, except_p: np.ndarray | None = None) -> np.ndarray:
-        """Cells the base's centre must keep off: near a wall or obstacle it has seen, near an
-        item it remembers (but the one it goes to), or outside the room."""
-        spec = self.grid.spec
-        occ = self.grid.occupied.copy()
-        occ[[0, -1], :] = occ[:, [0, -1]] = True  # the room's walls: calibrated geometry
-        grid = inflate(occ, self.r_base + 0.08, spec.cell)
-        items = np.zeros_like(occ)
-        for k in self.known:
-            if k.given_up == "picked" or (except_p is not None and k.p_W is except_p):
-                continue
-            ix, iy = spec.index(k.p_W)[0]
-            items[ix, iy] = True
-        return grid | inflate(items, self.r_base + 0.1, spec.cell)
-
-    def base_guard(self):
-        """A cut on the whole-body controller's base velocity: within GUARD_M of its footprint
-        from a wall or obstacle it has seen, no motion toward it."""
-        spec = self.grid.spec
-        occ = self.grid.occupied.copy()
-        occ[[0, -1], :] = occ[:, [0, -1]] = True
-        dist = ndimage.distance_transform_edt(~occ) * spec.cell
-        gx, gy = np.gradient(dist)
-
-        def guard(v):
-            pose = self.st.base_pose()
-            ix, iy = spec.index(pose[:2])[0]
-            if dist[ix, iy] > self.r_base + GUARD_M:
-                return v
-            n = np.array([gx[ix, iy], gy[ix, iy]])  # away from the nearest blocked cell
-            n = n / max(np.linalg.norm(n), 1e-9)
-            v = np.array(v, float)
-            toward = -float(v[:2] @ n)
-            if toward > 0:
-                v[:2] += toward * n
-            return v
-
-        return guard
-
-    # --- driving ------------------------------------------------------------------------------
-
-    def drive_path(self, path: list[np.ndarray], yaw_goal: float | None, most_s: float = 30.0):
-        st = self.st
-        t_end = self.d.time + most_s
-        for i, p in enumerate(path[1:], 1):
-            last = i == len(path) - 1
-            while self.d.time < t_end:
-                pose = st.base_pose()
-                dist = float(np.linalg.norm(p - pose[:2]))
-                turn = 0.0 if yaw_goal is None else abs(wrap(yaw_goal - pose[2]))
-                if (not last and dist < 0.15) or (last and dist < 0.03 and turn < 0.05):
-                    break
-                v = velocity_toward(pose, p, yaw_goal if last else None, self.limits, self.v_now,
-                                    CONTROL_S)  # fmt: skip
-                self.v_now = float(np.hypot(*v[:2]))
-                st.set_base_velocity(v)
-                st.run(CONTROL_S)
-                now = st.base_pose()[:2]
-                self.distance_m += float(np.linalg.norm(now - self.path_W[-1]))
-                self.path_W.append(now.copy())
-        st.set_base_velocity((0.0, 0.0, 0.0))
-        self.v_now = 0.0
-        st.run(0.3)  # halt
-
-    def turn_to(self, yaw: float) -> None:
-        self.drive_path([self.st.base_pose()[:2], self.st.base_pose()[:2]], yaw, most_s=8.0)
-
-    def go_to(self, p_goal: np.ndarray, yaw: float, except_p=None) -> bool:
-        free = ~self.blocked(except_p)
-        r = reachable(self.grid.spec, free, self.st.base_pose()[:2])
-        path = r.path_to(*self.grid.spec.index(p_goal)[0])
-        if path is None:
-            return False
-        path = [self.st.base_pose()[:2], *path[1:-1], np.asarray(p_goal, float)[:2]]
-        self.drive_path(path, yaw)
-        return True
-
-    # --- exploring ----------------------------------------------------------------------------
-
-    def next_view(self):
-        """(cell centre, heading) of the reachable viewpoint that shows the most unseen floor for
-        the way to it, or None when none shows MIN_GAIN_CELLS."""
-        spec = self.grid.spec
-        free = ~self.blocked()
-        r = reachable(spec, free, self.st.base_pose()[:2])
-        unseen = ~self.grid.seen
-        n = spec.n
-        ix, iy = np.nonzero(np.isfinite(r.dist_m) & self.grid.seen)
-        if not len(ix):
-            return None
-        pick = np.random.default_rng([self.cfg.seed, self.eyes.looks]).permutation(len(ix))[:300]
-        ix, iy = ix[pick], iy[pick]
-        centres = spec.centre(ix, iy)
-        gx, gy = np.mgrid[0:n, 0:n]
-        cells = spec.centre(gx.ravel(), gy.ravel())
-        un = unseen.ravel()
-        half_fov = np.radians(35.0)
-        best, best_score = None, 0.0
-        for c, dist in zip(centres, r.dist_m[ix, iy]):
-            rel = cells - c
-            rng = np.hypot(rel[:, 0], rel[:, 1])
-            ring = (rng > VIEW_RANGE_M[0]) & (rng < VIEW_RANGE_M[1]) & un
-            if ring.sum() < MIN_GAIN_CELLS:
-                continue
-            ang = np.arctan2(rel[ring, 1], rel[ring, 0])
-            for h in np.linspace(-np.pi, np.pi, HEADINGS, endpoint=False):
-                if any(np.linalg.norm(c - v[:2]) < 0.7 and abs(wrap(h - v[2])) < np.pi / 4
-                       for v in self.views):  # fmt: skip
-                    continue  # looked from about here this way already: what it missed is hidden
-                gain = int((np.abs((ang - h + np.pi) % (2 * np.pi) - np.pi) < half_fov).sum())
-                score = gain / (1.0 + dist)
-                if gain >= MIN_GAIN_CELLS and score > best_score:
-                    best, best_score = (c, float(h)), score
-        return best
+    def avoid(self, going_to: Remembered | None = None) -> list[np.ndarray]:
+        """Where the items it remembers lie, but the one it goes to and those it has picked."""
+        return [k.p_W for k in self.known if k.given_up != "picked" and k is not going_to]
 
     def explore(self) -> bool:
         """One exploring step: look round where it stands at the start, else to the next
@@ -351,13 +165,12 @@ class FloorRun:
         self.log.add(self.d.time, "explore")
         if self.eyes.looks == 0:
             for k in range(4):
-                self.turn_to(k * np.pi / 2)
+                self.nav.turn_to(k * np.pi / 2)
                 self.look()
             return True
-        view = self.next_view()
-        if view is None:
-            return False
-        if not self.go_to(view[0], view[1]):
+        view = self.nav.next_view(self.avoid(), np.random.default_rng([self.cfg.seed,
+                                                                       self.eyes.looks]))
+        if view is None or not self.nav.go_to(view[0], view[1], self.avoid()):
             return False
         self.look()
         return True
@@ -376,7 +189,7 @@ class FloorRun:
         for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
             a = u0 + off
             p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
-            if self.go_to(p, float(a + np.pi), except_p=k.p_W):
+            if self.nav.go_to(p, float(a + np.pi), self.avoid(k)):
                 return True
         return False
 
@@ -422,7 +235,7 @@ class FloorRun:
             lot.grasps += 1
         self.collisions.allowed = {int(self.st.scene.item_body[item])} if item >= 0 else set()
         out = whole_body_pick(self.st, self.ctl, grasp, self.hand, self.cfg.grip_n,
-                              base_guard=self.base_guard())  # fmt: skip
+                              base_guard=self.nav.base_guard())  # fmt: skip
         self.collisions.allowed = set()
         self.log.add(d.time, "garbage_grasp", lot=lot_number(lot), holds=out.holds,
                      ee_error_mm=round(1e3 * out.ee_error_m, 1))  # fmt: skip
@@ -511,7 +324,7 @@ class FloorRun:
             "first_tries_held": self.stats["first_try_held"],
             "items_per_hour": rate_per_hour(c["sorted"], sim_s),
             "coverage": round(self.grid.coverage(self.free_floor()), 3),
-            "distance_driven_m": round(self.distance_m, 2),
+            "distance_driven_m": round(self.nav.distance_m, 2),
             "collisions": self.collisions.count,
             "ee_error_mm_median_at_grasp": None if not self.ee_errors else round(
                 1e3 * float(np.median(self.ee_errors)), 2),  # fmt: skip
@@ -526,7 +339,7 @@ class FloorRun:
                             STATE_OF_EVENT, "explore")  # fmt: skip
         result.bins.clear()  # the bins ride on the base: the landing plot has no fixed frame
         result.map = {"room": self.st.layout.room_size, "obstacles": self.st.obstacles,
-                      "path": np.array(self.path_W).round(3).tolist(),
+                      "path": np.array(self.nav.path_W).round(3).tolist(),
                       "starts": self.starts}  # fmt: skip
         return result
 

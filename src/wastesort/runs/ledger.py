@@ -157,6 +157,42 @@ class PedestalFlow:
         self.st.park(item)
 
 
+class FloorFlow:
+    """The floor's part in the books: every item on the floor at the start arrives then; an item
+    is in play while it lies on the floor; none leaves by itself."""
+
+    off_support = "off_floor"
+    belt_slow_s = 0.0
+    fallback_bin = None  # a material with no bin on the back stays a lot with no right bin
+
+    def __init__(self, station):
+        self.st = station
+        t = float(station.scene.data.time)
+        self._new = [(t, it.id) for it in station.scene.items]
+
+    def arrivals(self):
+        new, self._new = self._new, []
+        return new
+
+    def departures(self):
+        return []
+
+    def tick(self, d) -> None:
+        pass
+
+    def fallen(self, p) -> bool:
+        return False
+
+    def past_the_end(self, p) -> bool:
+        return False
+
+    def in_play(self, p) -> bool:
+        return bool(p[2] < 0.2)
+
+    def recycle(self, item: int) -> None:
+        pass
+
+
 class Ledger:
     def __init__(self, station, log: EventLog, flow=None):
         self.st, self.log = station, log

@@ -1,5 +1,5 @@
-"""A run's figures: items sorted and released over simulated time, and where released items came
-to rest around the bins, coloured by the bin each was aimed at."""
+"""A run's figures: items sorted and released over simulated time, where released items came
+to rest around the bins, coloured by the bin each was aimed at, and a mobile robot's map."""
 
 from __future__ import annotations
 
@@ -51,10 +51,16 @@ def plot_landings(lots: list[dict], bins: list[dict], out: Path) -> Path:
             ok = lot["landed_in"] == lot["target"]
             ax.plot(p[0], p[1], "o" if ok else "x", color=colour[lot["target"]], ms=4)
     ax.plot([0], [0], "k+", ms=10)
+    return _save_plan_view(plt, fig, ax, "where released items came to rest (x: outside the bin "
+                           "aimed at)", out)  # fmt: skip
+
+
+def _save_plan_view(plt, fig, ax, title: str, out: Path) -> Path:
+    """A top-down figure's axes in metres, equal, titled; written to `out`."""
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("where released items came to rest (x: outside the bin aimed at)", fontsize=9)
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -83,12 +89,5 @@ def plot_floor_map(room: dict, lots: list[dict], out: Path) -> Path:
         mark, colour = FATE_MARK.get(lot.get("fate"), FATE_MARK[None])
         ax.plot(p[0], p[1], mark, color=colour, ms=6)
         ax.text(p[0] + 0.08, p[1] + 0.08, lot["kind"], fontsize=6)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("room, base path, items by fate (o right bin, s wrong bin, x not)", fontsize=9)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    title = "room, base path, items by fate (o right bin, s wrong bin, x not)"
+    return _save_plan_view(plt, fig, ax, title, out)
