@@ -499,7 +499,7 @@ def run_station(
         from wastesort.runs.floor import FloorRunConfig, run
 
         if placement not in (None, "trash"):
-            raise ConfigError("placement", f"the floor robot trashes into its bins, not {placement!r}")
+            raise ConfigError("placement", f"the floor robot trashes, not {placement!r}")
         placement = "trash"  # into the bins on its back
         cfg = FloorRunConfig(seed, minutes, masks, classifier, vlm, layout_file=layout_file)
         cameras = ("overview", "head")

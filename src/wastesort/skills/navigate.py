@@ -34,6 +34,16 @@ class Navigator:
         self.distance_m = 0.0
         self.v_now = 0.0
 
+    def _free_from_here(self, avoid_W) -> np.ndarray:
+        """The free cells, with the base's own footprint freed: after a reach it may stand
+        within an item's margin, and must be able to drive out of it."""
+        free = ~self.blocked(avoid_W)
+        spec = self.grid.spec
+        gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
+        here = np.linalg.norm(spec.centre(gx, gy) - self.st.base_pose()[:2], axis=-1)
+        walls = inflate(self._walls(), self.r_base, spec.cell)
+        return free | ((here < self.r_base + ITEM_MARGIN_M) & ~walls)
+
     def _walls(self) -> np.ndarray:
         occ = self.grid.occupied.copy()
         occ[[0, -1], :] = occ[:, [0, -1]] = True
@@ -51,23 +61,30 @@ class Navigator:
             items[ix, iy] = True
         return out | inflate(items, self.r_base + ITEM_MARGIN_M, spec.cell)
 
-    def base_guard(self):
+    def base_guard(self, avoid_W=()):
         """A cut on a commanded base velocity (ẋ, ẏ, yaw rate): within GUARD_M of its footprint
-        from a wall or obstacle it has seen, no motion toward it."""
+        from a wall or obstacle it has seen, or from one of the items `avoid_W`, no motion
+        toward it."""
         spec = self.grid.spec
         dist = ndimage.distance_transform_edt(~self._walls()) * spec.cell
         gx, gy = np.gradient(dist)
+        items = np.array([np.asarray(p, float)[:2] for p in avoid_W]).reshape(-1, 2)
 
         def guard(v):
-            ix, iy = spec.index(self.st.base_pose()[:2])[0]
-            if dist[ix, iy] > self.r_base + GUARD_M:
-                return v
-            n = np.array([gx[ix, iy], gy[ix, iy]])  # away from the nearest blocked cell
-            n = n / max(np.linalg.norm(n), 1e-9)
+            p = self.st.base_pose()[:2]
+            ix, iy = spec.index(p)[0]
+            away = []  # unit vectors pointing away from what is too near
+            if dist[ix, iy] <= self.r_base + GUARD_M:
+                away.append(np.array([gx[ix, iy], gy[ix, iy]]))
+            for q in items:
+                if np.linalg.norm(p - q) <= self.r_base + GUARD_M:
+                    away.append(p - q)
             v = np.array(v, float)
-            toward = -float(v[:2] @ n)
-            if toward > 0:
-                v[:2] += toward * n
+            for n in away:
+                n = n / max(np.linalg.norm(n), 1e-9)
+                toward = -float(v[:2] @ n)
+                if toward > 0:
+                    v[:2] += toward * n
             return v
 
         return guard
@@ -104,7 +121,7 @@ class Navigator:
     def go_to(self, p_goal: np.ndarray, yaw: float, avoid_W=()) -> bool:
         """By the shortest free way to p_goal, facing yaw there; False if there is none."""
         spec = self.grid.spec
-        r = reachable(spec, ~self.blocked(avoid_W), self.st.base_pose()[:2])
+        r = reachable(spec, self._free_from_here(avoid_W), self.st.base_pose()[:2])
         path = r.path_to(*spec.index(np.asarray(p_goal))[0])
         if path is None:
             return False
@@ -117,7 +134,7 @@ class Navigator:
         unseen floor per metre of the way there (a frontier), never one it has looked from
         already; None when none would show MIN_GAIN_CELLS."""
         spec = self.grid.spec
-        r = reachable(spec, ~self.blocked(avoid_W), self.st.base_pose()[:2])
+        r = reachable(spec, self._free_from_here(avoid_W), self.st.base_pose()[:2])
         ix, iy = np.nonzero(np.isfinite(r.dist_m) & self.grid.seen)
         if not len(ix):
             return None
