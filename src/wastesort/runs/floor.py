@@ -235,11 +235,15 @@ class FloorRun:
         if lot is not None:
             lot.grasps += 1
         self.collisions.allowed = {int(self.st.scene.item_body[item])} if item >= 0 else set()
+        def closing(err):
+            self.log.add(d.time, "garbage_grasp", lot=lot_number(lot),
+                         ee_error_mm=round(1e3 * err, 1))  # fmt: skip
+
         out = whole_body_pick(self.st, self.ctl, grasp, self.hand, self.cfg.grip_n,
-                              base_guard=self.nav.base_guard(self.avoid(k)))  # fmt: skip
+                              base_guard=self.nav.base_guard(self.avoid(k)),
+                              on_close=closing)  # fmt: skip
         self.collisions.allowed = set()
-        self.log.add(d.time, "garbage_grasp", lot=lot_number(lot), holds=out.holds,
-                     ee_error_mm=round(1e3 * out.ee_error_m, 1))  # fmt: skip
+        self.log.add(d.time, "lifted", lot=lot_number(lot), holds=out.holds)
         if out.reached:
             self.ee_errors.append(out.ee_error_m)
             self.shares[0].append(out.phases[0].base_share)

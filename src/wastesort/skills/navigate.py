@@ -35,14 +35,20 @@ class Navigator:
         self.v_now = 0.0
 
     def _free_from_here(self, avoid_W) -> np.ndarray:
-        """The free cells, with the base's own footprint freed: after a reach it may stand
-        within an item's margin, and must be able to drive out of it."""
+        """The free cells, with the cells about the base freed that are no nearer any item of
+        `avoid_W` than the base is now: after a reach it may stand within an item's margin, and
+        must be able to drive out of it, not over it."""
         free = ~self.blocked(avoid_W)
         spec = self.grid.spec
         gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
-        here = np.linalg.norm(spec.centre(gx, gy) - self.st.base_pose()[:2], axis=-1)
-        walls = inflate(self._walls(), self.r_base, spec.cell)
-        return free | ((here < self.r_base + ITEM_MARGIN_M) & ~walls)
+        cells = spec.centre(gx, gy)
+        p = self.st.base_pose()[:2]
+        out = (np.linalg.norm(cells - p, axis=-1) < self.r_base + ITEM_MARGIN_M) & ~inflate(
+            self._walls(), self.r_base, spec.cell)  # fmt: skip
+        for q in avoid_W:
+            q = np.asarray(q, float)[:2]
+            out &= np.linalg.norm(cells - q, axis=-1) >= np.linalg.norm(p - q) - spec.cell
+        return free | out
 
     def _walls(self) -> np.ndarray:
         occ = self.grid.occupied.copy()

@@ -48,7 +48,10 @@ def _nearer_turn(hand: HandGeometry, X_WG: np.ndarray, R_now: np.ndarray) -> np.
 
 def whole_body_pick(station, ctl: WholeBodyController, grasp: Grasp, hand: HandGeometry,
                     force_n: float = 3.0, pre_m: float = 0.15, lift_m: float = 0.25,
-                    close_s: float = 1.0, base_guard=None) -> WholeBodyPick:  # fmt: skip
+                    close_s: float = 1.0, base_guard=None,
+                    on_close=None) -> WholeBodyPick:  # fmt: skip
+    """Reach `grasp` in the two sub-phases, close, lift, read the gripper. `base_guard` may cut
+    the base's velocity (near a wall); `on_close(ee_error_m)` is told as the fingers start."""
     d = station.scene.data
     gripper = station.drive.gripper
     ctl.reset(d)
@@ -63,6 +66,8 @@ def whole_body_pick(station, ctl: WholeBodyController, grasp: Grasp, hand: HandG
     if err > 0.03:
         _hold_still(station, ctl)
         return WholeBodyPick(False, False, err, (first, second), "the TCP did not reach the grasp")
+    if on_close is not None:
+        on_close(err)  # the reach is over: the grasp begins
     gripper.close(force_n)
     # The set-point stays at the grasp while the fingers close, until both pads press force_n.
     reach(station, ctl, X_grasp, close_s, done=lambda: gripper.holds(d, force_n),
