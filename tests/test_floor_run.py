@@ -1,5 +1,7 @@
 """The floor station's closed loop (GarbageNet): explore, detect, reach, grasp, trash."""
 
+import json
+
 import pytest
 
 from test_cli import wastesort
@@ -94,3 +96,14 @@ def test_the_floor_robot_decides_the_same_with_the_simulators_truth_hidden(monke
     assert decisions[0] == decisions[1]
     assert any(e == "garbage_grasp" for e, _ in decisions[0])
     assert blind.summary["items_seen"] == 0 < seen.summary["items_seen"]
+
+
+def test_bench_run_takes_the_floor(tmp_path):
+    out = tmp_path / "floor.jsonl"
+    args = ["bench", "run", "--station", "floor", "--episodes", "1", "--minutes", "0.2",
+            "--masks", "truth", "--classifier", "oracle", "--out", str(out), "--json"]  # fmt: skip
+    p = wastesort(*args)
+    assert p.returncode == 0, p.stderr
+    agg = json.loads(p.stdout)
+    assert agg["station"] == "floor" and agg["trash"]["items_total"] == 10
+    assert "collection_rate_pooled" in agg["trash"] and "coverage" in agg["trash"]

@@ -315,7 +315,8 @@ class FloorRun:
         self.log.close()
         cfg, lots = self.cfg, self.ledger.lots
         c = self.ledger.counts()
-        settings = {"seed": cfg.seed, "classifier": cfg.classifier, "masks": cfg.masks}
+        settings = {"placement": cfg.placement, "seed": cfg.seed, "classifier": cfg.classifier,
+                    "masks": cfg.masks}  # fmt: skip
         sim_s = self.d.time - self.t0
         held, tried = self.stats["grasps_succeeded"], self.stats["grasps_attempted"]
         extras = {
