@@ -58,6 +58,9 @@ CLOSER_M = 0.75  # … when a sparse cloud sends it closer
 SPARSE_POINTS = 60  # fewer cloud points than this on the item: move closer and look again
 MAX_TRIES = 3  # a grasp, then two retries
 SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
+# The TCP this high over a bin's rim as it opens: the Panda hand, 0.2 m across, met the rim of a
+# bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
+DROP_ABOVE_M = 0.22
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
 
 
@@ -274,7 +277,7 @@ class FloorRun:
     def trash(self, k: Remembered, lot) -> None:
         d = self.d
         self.log.add(d.time, "garbage_trash", lot=lot_number(lot), bin=k.label)
-        res = place(self.st, None, self.bins_B[k.label], above_m=0.1, open_s=0.6)
+        res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6)
         if res.placed and res.held_at_open:
             self.stats["released"] += 1
             k.given_up = "picked"
