@@ -113,6 +113,8 @@ class Remembered:
 
 
 class FloorRun:
+    """One episode's state: the station, what the robot has seen and remembers, the books."""
+
     def __init__(self, cfg: FloorRunConfig, model: Path | None, out_dir: Path | None,
                  progress=None):  # fmt: skip
         cfg.validate()
@@ -198,6 +200,9 @@ class FloorRun:
         return False
 
     def pick(self, k: Remembered) -> None:
+        """garbage_detected → reach → grasp → trash for k: drive up and look again (closer on a
+        sparse cloud), plan top-down with GPD, reach in the two sub-phases, close to 3 N, lift,
+        and trash it if the gripper says it holds; else back to ready, to retry or give up."""
         d = self.d
         self.log.add(d.time, "garbage_detected", label=k.label, p_W=np.round(k.p_W, 3).tolist())
         if k.label not in self.bins_B:
@@ -238,6 +243,7 @@ class FloorRun:
         if lot is not None:
             lot.grasps += 1
         self.collisions.allowed = {int(self.st.scene.item_body[item])} if item >= 0 else set()
+
         def closing(err):
             self.log.add(d.time, "garbage_grasp", lot=lot_number(lot),
                          ee_error_mm=round(1e3 * err, 1))  # fmt: skip
