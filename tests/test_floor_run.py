@@ -5,6 +5,7 @@ import json
 import pytest
 
 from test_cli import wastesort
+from test_run import decisions_seen_and_blind
 from wastesort.runs.floor import STATE_OF_EVENT, FloorRunConfig, run
 
 KEYS = [
@@ -80,22 +81,13 @@ def test_an_obstacle_on_the_robots_start_gets_one_line_and_exit_2(tmp_path):
 def test_the_floor_robot_decides_the_same_with_the_simulators_truth_hidden(monkeypatch):
     """Which body the pads hold and which item a mask shows are the books' alone: with both cut
     off, the robot explores, reaches and grasps at exactly the same times."""
-    import wastesort.runs.eyes as eyes
-    from wastesort.motion.gripper import Gripper
-
     acts = ("explore", "garbage_detected", "garbage_reach", "garbage_grasp", "lifted",
             "garbage_trash", "skip")  # fmt: skip
     cfg = FloorRunConfig(seed=4, minutes=0.6, masks="truth", classifier="oracle",
                          layout_changes={"items": 1})  # fmt: skip
-    seen = run(cfg)
-    monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
-    monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
-    blind = run(cfg)
-    decisions = [[(e["event"], e["t"]) for e in r.events if e["event"] in acts]
-                 for r in (seen, blind)]  # fmt: skip
+    decisions = decisions_seen_and_blind(run, cfg, acts, monkeypatch)
     assert decisions[0] == decisions[1]
     assert any(e == "garbage_grasp" for e, _ in decisions[0])
-    assert blind.summary["items_seen"] == 0 < seen.summary["items_seen"]
 
 
 def test_bench_run_takes_the_floor(tmp_path):

@@ -100,23 +100,30 @@ def test_a_run_is_the_same_for_the_same_seed():
     assert a["grasps_attempted"] >= 1
 
 
-def test_the_conveyor_robot_decides_the_same_with_the_simulators_truth_hidden(monkeypatch):
-    """Which body the pads hold and which item a mask shows are the books' alone: with both cut
-    off, the robot measures the belt, waits, reaches and grasps at exactly the same times."""
+def decisions_seen_and_blind(run_fn, cfg, acts, monkeypatch):
+    """(the run's decisions as (event, time), the same with the simulator's truth cut off from
+    the robot: which body the pads hold, which item a mask shows), and the blind run."""
     import wastesort.runs.eyes as eyes
     from wastesort.motion.gripper import Gripper
 
-    acts = ("belt_speed", "idle", "wait", "reach", "grasped", "grasp_failed", "place_instead")
-    cfg = RunConfig(minutes=0.15, masks="truth", seed=11, placement="place")
-    seen = run(cfg)
+    seen = run_fn(cfg)
     monkeypatch.setattr(Gripper, "held_body", lambda self, data, min_force_n=0.5: None)
     monkeypatch.setattr(eyes, "observed_item", lambda obs, frames: -1)
-    blind = run(cfg)
+    blind = run_fn(cfg)
     decisions = [[(e["event"], e["t"]) for e in r.events if e["event"] in acts]
                  for r in (seen, blind)]  # fmt: skip
+    assert blind.summary["items_seen"] == 0 < seen.summary["items_seen"]
+    return decisions
+
+
+def test_the_conveyor_robot_decides_the_same_with_the_simulators_truth_hidden(monkeypatch):
+    """Which body the pads hold and which item a mask shows are the books' alone: with both cut
+    off, the robot measures the belt, waits, reaches and grasps at exactly the same times."""
+    acts = ("belt_speed", "idle", "wait", "reach", "grasped", "grasp_failed", "place_instead")
+    cfg = RunConfig(minutes=0.15, masks="truth", seed=11, placement="place")
+    decisions = decisions_seen_and_blind(run, cfg, acts, monkeypatch)
     assert decisions[0] == decisions[1]
     assert any(e == "grasped" for e, _ in decisions[0])
-    assert blind.summary["items_seen"] == 0 < seen.summary["items_seen"]
 
 
 @pytest.mark.parametrize(
