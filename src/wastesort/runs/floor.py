@@ -36,10 +36,10 @@ from wastesort.sense.occupancy import GridSpec, OccupancyGrid
 from wastesort.skills.navigate import Navigator
 from wastesort.skills.pick import follow
 from wastesort.skills.place import place
+from wastesort.skills.throw import bin_target
 from wastesort.skills.whole_body_pick import whole_body_pick
 from wastesort.toss.release import BinTarget
 from wastesort.world.config_file import station_layout
-from wastesort.world.parts import WALL_M
 
 from .collisions import Collisions
 from .eyes import Eyes
@@ -385,13 +385,12 @@ def _untried(grasps, k: Remembered, p_WO: np.ndarray):
 def _bin_targets_B(st) -> dict[str, BinTarget]:
     """The bins on the robot's back by the label they take, as targets in the base frame B
     (where the arm's IK works): each opening's centre at rim height, from the bins' mounting on
-    the base (calibrated geometry)."""
+    the base (calibrated geometry), the opening as `bin_target` shrinks it."""
     m = st.scene.model
     out = {}
     for b in st.scene.bins:
         p_B = np.array(m.body(b.body).pos, float) + [0.0, 0.0, b.size[2]]
-        half = tuple(b.size[k] / 2 - WALL_M - 0.04 for k in (0, 1))
-        out[b.bin.value] = BinTarget(p_B, 0.0, half)
+        out[b.bin.value] = BinTarget(p_B, 0.0, bin_target(st, b).half_opening)
     return out
 
 
