@@ -127,3 +127,27 @@ def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
     assert out.holds and st.drive.gripper.held_body(d) == sc.item_body[cup]
     # Base priority moves the base more than arm priority does.
     assert out.phases[0].base_share > out.phases[1].base_share + 0.1
+
+
+def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held():
+    from wastesort.bench.throw_grid import hand_over
+    from wastesort.motion.trajectory import plan_joint_move
+    from wastesort.runs.floor import _bin_targets_B
+    from wastesort.skills.pick import follow
+    from wastesort.skills.place import drop_pose, long_side, place
+
+    lay = replace(station_layout("floor"), items=1, kinds=("cardboard_box",))
+    st = stations.build("floor", lay, 41)
+    sc, d, drive = st.scene, st.scene.data, st.drive
+    assert max(sc.items[0].extents) > 0.2  # longer than the bin is wide (0.19 m)
+    # The wrist a quarter turn from ready: the heading nearest it lays the box across the bin.
+    q = drive.state.q(d).copy()
+    q_turned = q + np.eye(len(q))[6] * np.pi / 2
+    follow(st, plan_joint_move(q, q_turned, drive.limits_for(q, q_turned), 0.5), 0.2)
+    assert hand_over(st, 0, 3.0)
+    target = _bin_targets_B(st)["paper"]
+    _, X = drop_pose(st, target, 0.22, drive.state.q(d))
+    assert abs(X[:3, 1] @ long_side(target)) < 1e-6  # the pads close across the long side
+    assert place(st, None, target, above_m=0.22, open_s=0.6).held_at_open
+    st.run(2.0)
+    assert [b.name for b in sc.bins if b.contains(sc.model, d, sc.p_W(0))] == ["bin_paper"]

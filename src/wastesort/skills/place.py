@@ -38,16 +38,39 @@ def ready_facing(station, p_W) -> np.ndarray:
     return turned
 
 
+CLOSING_IN_TCP = np.array([0.0, 1.0, 0.0])
+# An opening this much longer one way than the other has a long side to drop along; nearer
+# square (the conveyor's bins, 1.3), the heading that turns the wrist least serves.
+OBLONG = 1.5
+
+
+def long_side(target: BinTarget) -> np.ndarray | None:
+    """The level unit vector along the longer side of `target`'s opening in W, or None if the
+    opening is about square."""
+    hx, hy = target.half_opening
+    if max(hx, hy) < OBLONG * min(hx, hy):
+        return None
+    yaw = target.yaw + (0.0 if hx >= hy else np.pi / 2)
+    return np.array([np.cos(yaw), np.sin(yaw), 0.0])
+
+
 def drop_pose(station, target: BinTarget, above_m: float, q0: np.ndarray):
     """(joints, X_WT) of the drop pose over `target`'s opening, or None if none is reachable:
     tool down, closing axis across or along the line from the base (whichever turns the wrist
-    least), as far out as IK reaches."""
+    least), or across the opening's long side where it has one; as far out as IK reaches."""
     drive = station.drive
     p_c = np.asarray(target.p_W, float)
     out = (p_c[:2] - drive.p_W_base[:2]) / np.linalg.norm(p_c[:2] - drive.p_W_base[:2])
     X_now = drive.ik.fk(q0)
     R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], p_c, drive.p_W_base)
-    headings = toss_rotations(np.array([out[0], out[1], 0.0]), R_ref, (0, 1, 0))
+    headings = toss_rotations(np.array([out[0], out[1], 0.0]), R_ref, CLOSING_IN_TCP)
+    long_W = long_side(target)
+    if long_W is not None:
+        # What a parallel grasp holds is longest across the closing axis: laid along the
+        # opening's long side, not across its short one (a box 0.2 m long came to rest on the
+        # rims of a bin 0.19 m across, seed 9301).
+        headings = [R for R in toss_rotations(long_W, R_ref, CLOSING_IN_TCP)
+                    if abs(long_W @ R @ CLOSING_IN_TCP) < 0.5]  # fmt: skip
     # IK seeded from the ready pose turned on its base to face the bin finds what a seed on the
     # belt's side misses.
     turned = ready_facing(station, p_c)
