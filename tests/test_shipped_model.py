@@ -121,3 +121,19 @@ def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
     missing = wastesort("eval-detector", "--data", str(tmp_path / "none"), "--json")
     assert missing.returncode == 2 and "coco_test.json" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1
+
+
+def test_only_kinds_names_every_item_one_of_them_and_finds_the_same_items(detector):
+    from wastesort.errors import ConfigError
+    from wastesort.world.layouts import GARBAGENET_KINDS
+
+    frames = [f for station, seed in (("pedestals", 7001), ("conveyor", 7003))
+              for f, _ in _frames(station, seed)]  # fmt: skip
+    few = Detector(MODEL, only_kinds=GARBAGENET_KINDS)
+    every = [d for f in frames for d in detector.detect([f.rgb])[0]]
+    named = [d for f in frames for d in few.detect([f.rgb])[0]]
+    assert any(d.kind not in GARBAGENET_KINDS for d in every)  # glass among the items
+    assert {d.kind for d in named} <= set(GARBAGENET_KINDS)
+    assert [d.box for d in named] == [d.box for d in every]  # found alike, named apart
+    with pytest.raises(ConfigError, match="only_kinds"):
+        Detector(MODEL, only_kinds=("banana",))

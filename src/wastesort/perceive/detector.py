@@ -94,13 +94,17 @@ def decode(
     iou: float,
     max_det: int = 100,
     agnostic: bool = False,
+    class_mask: np.ndarray | None = None,
 ):
     """One image's candidates (4 + C + 32, N) → xyxy boxes, scores, classes, mask coefficients.
     `agnostic` (when a classifier names the kinds): a candidate's score is the chance that it is
     some item, 1 − Π(1 − s_c) over its class scores, and overlaps are suppressed whatever their
-    classes."""
+    classes. Otherwise a candidate takes its best class among those `class_mask` (C booleans)
+    allows."""
     pred = out0.T
     scores_all = pred[:, 4 : 4 + n_classes]
+    if class_mask is not None and not agnostic:
+        scores_all = scores_all * class_mask
     cls = scores_all.argmax(1)
     if agnostic:
         # The per-class sigmoids split an item's evidence over the kinds the detector confuses:
@@ -168,10 +172,13 @@ class Detector:
         kinds: Path | None = SHIPPED_KINDS_MODEL,
         refine_masks: bool = True,
         multi_label: bool = False,
+        only_kinds: tuple[str, ...] | None = None,
     ):
         """`kinds`: a kind classifier's ONNX file to name the items, or None for the detector's
-        own classes. `refine_masks`: move each mask's outline onto the image's edges
-        (`mask_refine`). `multi_label`: with a classifier, each item is also reported under
+        own classes. `only_kinds`: name every item one of these (a station whose bins take
+        only some materials knows its items are of those), or any kind if None.
+        `refine_masks`: move each mask's outline onto the image's edges (`mask_refine`).
+        `multi_label`: with a classifier, each item is also reported under
         every other kind whose score passes `conf`, as Ultralytics' validator scores a box
         under every class that passes (its `multi_label`): the metrics' protocol, where a
         station takes one kind an item."""
@@ -182,6 +189,13 @@ class Detector:
         self.kinds = KindClassifier(kinds, threads) if kinds is not None else None
         self.refine_masks = refine_masks
         self.multi_label = multi_label
+        allowed = set(KINDS if only_kinds is None else only_kinds)
+        unknown = sorted(allowed - set(KINDS))
+        if unknown:
+            raise ConfigError("only_kinds", f"unknown item kind {unknown[0]!r}")
+        materials = {material_of(k).value for k in allowed}
+        self.kind_mask = np.array([k in allowed for k in KINDS], float)
+        self.class_mask = np.array([n in allowed or n in materials for n in self.names], float)
 
     def detect_frames(self, frames) -> list[list[Detection]]:
         """Detections in each RGB-D frame's colour image, all views in one batch."""
@@ -212,8 +226,9 @@ class Detector:
         for i, lb in enumerate(lbs):
             lb = Letterbox(lb.scale, (ph, pw), lb.shape_orig)
             boxes, scores, cls, coeffs = decode(
-                out0[i], len(self.names), self.conf, self.iou, agnostic=self.kinds is not None
-            )
+                out0[i], len(self.names), self.conf, self.iou,
+                agnostic=self.kinds is not None, class_mask=self.class_mask,
+            )  # fmt: skip
             masks = instance_masks(coeffs, protos[i], boxes, lb)
             H, W = lb.shape_orig
             boxes = np.clip(boxes / lb.scale, 0, [W, H, W, H])
@@ -255,7 +270,8 @@ class Detector:
         detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER.
         An item reported under several kinds is listed once per kind, best first."""
         patches = [self.kinds.patches(im, f[0], f[1]) for im, f in zip(images, found)]
-        p_all = self.kinds.probabilities(np.concatenate(patches))
+        p_all = self.kinds.probabilities(np.concatenate(patches)) * self.kind_mask
+        p_all /= np.maximum(p_all.sum(1, keepdims=True), 1e-12)
         out, start = [], 0
         for boxes, masks, _, scores, _, _ in found:
             p = p_all[start : start + len(boxes)]

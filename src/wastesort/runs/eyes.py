@@ -40,13 +40,18 @@ class Eyes:
         vlm: VlmSettings | None = None,
         cameras: tuple[str, ...] = ("overhead",),
         station: str = "conveyor",
+        only_kinds: tuple[str, ...] | None = None,
     ):
+        """`only_kinds`: the detector names every item one of these (see `Detector`)."""
         sc = st.scene
         cam = st.layout.camera
         self.st = st
         self.cameras = [RGBDCamera(sc.model, name, cam.width, cam.height) for name in cameras]
         kinds = [it.kind for it in sc.items]
-        self.masks = GroundTruthMasks(kinds) if masks == "truth" else Detector(model)
+        if masks == "truth":
+            self.masks = GroundTruthMasks(kinds)
+        else:
+            self.masks = Detector(model, only_kinds=only_kinds)
         if classifier == "oracle":
             self.classifier = OracleClassifier(kinds)
         elif classifier == "vlm":

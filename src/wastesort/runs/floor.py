@@ -40,6 +40,7 @@ from wastesort.skills.throw import bin_target
 from wastesort.skills.whole_body_pick import whole_body_pick
 from wastesort.toss.release import BinTarget
 from wastesort.world.config_file import station_layout
+from wastesort.world.taxonomy import KINDS, bin_of
 
 from .collisions import Collisions
 from .eyes import Eyes
@@ -124,7 +125,11 @@ class FloorRun:
         self.t0 = float(self.d.time)
         self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
         self.ledger = Ledger(st, self.log, FloorFlow(st))
-        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, ("head",), "floor")
+        # GarbageNet's detector knows the three materials its bins take: an item named glass
+        # was left where it lay (seed 9301).
+        carried = {b.bin for b in st.scene.bins}
+        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, ("head",), "floor",
+                         tuple(k for k in KINDS if bin_of(k) in carried))  # fmt: skip
         self.hand = panda_hand()
         self.ctl = WholeBodyController(st.scene.model, st.arm)
         lay = st.layout
