@@ -59,6 +59,10 @@ CLOSER_M = 0.75  # … when a sparse cloud sends it closer
 SPARSE_POINTS = 60  # fewer cloud points than this on the item: move closer and look again
 MAX_TRIES = 3  # a grasp, then two retries
 SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
+# An item not seen again where it was is forgotten, to be learnt again from a later look (its
+# first sighting, from afar, put a bottle 0.18 m from where it lay: seed 9305); a spot lost this
+# often is taken for a phantom of the detector's and not learnt again.
+LOST_AT_MOST = 2
 # The TCP this high over a bin's rim as it opens: the Panda hand, 0.2 m across, met the rim of a
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
@@ -138,9 +142,11 @@ class FloorRun:
         limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
         self.nav = Navigator(st, self.grid, limits, self.r_base)
         self.known: list[Remembered] = []
+        self.lost: list[list] = []  # [p_W, times lost there]
         self.bins_B = _bin_targets_B(st)
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
-                      "idle_s": 0.0, "first_tries": 0, "first_try_held": 0}  # fmt: skip
+                      "idle_s": 0.0, "first_tries": 0, "first_try_held": 0,
+                      "lost": 0}  # fmt: skip
         self.ee_errors: list[float] = []
         self.shares: tuple[list[float], list[float]] = ([], [])
         self.starts = [st.scene.p_W(it.id)[:2].round(3).tolist() for it in st.scene.items]
@@ -162,7 +168,7 @@ class FloorRun:
             near = [k for k in self.known if np.linalg.norm((k.p_W - o.p_WO)[:2]) < SAME_ITEM_M]
             if near:
                 near[0].p_W, near[0].label = o.p_WO.copy(), o.bin.value
-            else:
+            elif self._times_lost(o.p_WO) < LOST_AT_MOST:
                 self.known.append(Remembered(o.p_WO.copy(), o.bin.value))
         return seen
 
@@ -222,8 +228,7 @@ class FloorRun:
             seen = self.look()
             target = self._matching(seen, k)
             if target is None:
-                k.given_up = "not seen again where it was"
-                self.log.add(d.time, "lost", reason=k.given_up)
+                self.forget(k)
                 return
             if len(target.sample_points_W) >= SPARSE_POINTS:
                 break
@@ -279,6 +284,22 @@ class FloorRun:
                 k.p_W = n.object.p_WO.copy()
                 return n
         return None
+
+    def _times_lost(self, p_W: np.ndarray) -> int:
+        return sum(n for p, n in self.lost if np.linalg.norm((p - p_W)[:2]) < SAME_ITEM_M)
+
+    def forget(self, k: Remembered) -> None:
+        """k was not seen again where it was: drop it from memory and count the spot."""
+        self.known.remove(k)
+        spot = next((s for s in self.lost if np.linalg.norm((s[0] - k.p_W)[:2]) < SAME_ITEM_M),
+                    None)  # fmt: skip
+        if spot is None:
+            self.lost.append([k.p_W.copy(), 1])
+        else:
+            spot[1] += 1
+        self.stats["lost"] += 1
+        self.log.add(self.d.time, "lost", reason="not seen again where it was",
+                     p_W=np.round(k.p_W, 3).tolist())  # fmt: skip
 
     def _give_up_if_tried(self, k: Remembered) -> None:
         if k.tries >= MAX_TRIES:
@@ -351,6 +372,7 @@ class FloorRun:
             "base_share_reach_phase1": median(self.shares[0], 3),
             "base_share_reach_phase2": median(self.shares[1], 3),
             "skipped": [k.given_up for k in self.known if k.given_up not in ("", "picked")],
+            "lost_sightings": self.stats["lost"],
         }
         summary = summarize("floor", settings, self.ledger, self.stats, sim_s, wall_s,
                             self.st.drive.servo.demand, extras)  # fmt: skip
