@@ -99,3 +99,28 @@ def test_bench_run_takes_the_floor(tmp_path):
     agg = json.loads(p.stdout)
     assert agg["station"] == "floor" and agg["trash"]["items_total"] == 10
     assert "collection_rate_pooled" in agg["trash"] and "coverage" in agg["trash"]
+
+
+def test_items_tried_out_get_one_more_round_and_a_spot_lost_twice_is_not_learnt_again():
+    import numpy as np
+
+    from wastesort.runs.floor import LOST_AT_MOST, MAX_TRIES, ROUNDS, FloorRun, Remembered
+
+    r = FloorRun(FloorRunConfig(seed=3, masks="truth", classifier="oracle",
+                                layout_changes={"items": 2}), None, None)  # fmt: skip
+    k = Remembered(np.array([1.0, 1.0, 0.03]), "paper", tries=MAX_TRIES)
+    r.known = [k]
+    r._give_up_if_tried(k)
+    assert r.next_item() is None and r.another_round()
+    assert r.next_item() is k and k.tries == 0 and k.rounds == 1
+    k.tries = MAX_TRIES
+    r._give_up_if_tried(k)
+    assert k.given_up == f"{MAX_TRIES * ROUNDS} grasps failed"
+    assert ROUNDS == 2 and not r.another_round() and r.next_item() is None
+    # A phantom: lost, learnt again from the next look, lost again, then never learnt.
+    for _ in range(LOST_AT_MOST):
+        ghost = Remembered(np.array([-1.0, 2.0, 0.2]), "plastic")
+        r.known.append(ghost)
+        r.forget(ghost)
+    assert ghost not in r.known and r._times_lost(np.array([-1.05, 2.0, 0.0])) == LOST_AT_MOST
+    r.eyes.close()

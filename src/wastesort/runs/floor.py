@@ -58,6 +58,9 @@ STANDOFF_M = 0.95  # from the base's centre to the item when the reach starts
 CLOSER_M = 0.75  # … when a sparse cloud sends it closer
 SPARSE_POINTS = 60  # fewer cloud points than this on the item: move closer and look again
 MAX_TRIES = 3  # a grasp, then two retries
+# Rounds of tries an item gets: once the room is explored and nothing else is left, the items
+# given up after MAX_TRIES are tried again, the base coming at them a quarter turn round.
+ROUNDS = 2
 SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
 # An item not seen again where it was is forgotten, to be learnt again from a later look (its
 # first sighting, from afar, put a bottle 0.18 m from where it lay: seed 9305); a spot lost this
@@ -106,7 +109,7 @@ class FloorRunConfig:
         self.layout().validate()
 
 
-@dataclass
+@dataclass(eq=False)  # one item each: told apart by identity, not by their arrays
 class Remembered:
     """An item the robot has seen, where it saw it, with its label."""
 
@@ -115,6 +118,8 @@ class Remembered:
     tries: int = 0
     given_up: str = ""  # why the robot leaves it, once it does
     failed: list = field(default_factory=list)  # grasp centres, from the item, that held nothing
+    rounds: int = 0  # rounds of MAX_TRIES it was given before this one
+    tried_out: bool = False  # given up after MAX_TRIES: to try again in a later round
 
 
 class FloorRun:
@@ -204,7 +209,7 @@ class FloorRun:
         p_here = self.st.base_pose()[:2]
         u0 = np.arctan2(*(p_here - k.p_W[:2])[::-1])
         for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
-            a = u0 + off
+            a = u0 + off + k.rounds * np.pi / 2
             p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
             if self.nav.go_to(p, float(a + np.pi), self.avoid(k)):
                 return True
@@ -248,7 +253,7 @@ class FloorRun:
         lot = self.ledger.lot_of(item) if item >= 0 else None
         self.log.add(d.time, "garbage_reach", lot=lot_number(lot), label=k.label)
         self.stats["grasps_attempted"] += 1
-        first = k.tries == 0
+        first = k.tries == 0 and k.rounds == 0
         self.stats["first_tries"] += first
         if lot is not None:
             lot.grasps += 1
@@ -301,9 +306,19 @@ class FloorRun:
         self.log.add(self.d.time, "lost", reason="not seen again where it was",
                      p_W=np.round(k.p_W, 3).tolist())  # fmt: skip
 
+    def another_round(self) -> bool:
+        """Give the items tried out another round, if a round is left for any of them."""
+        again = [k for k in self.known if k.tried_out and k.rounds + 1 < ROUNDS]
+        for k in again:
+            k.rounds, k.tries, k.given_up, k.tried_out = k.rounds + 1, 0, "", False
+        if again:
+            self.log.add(self.d.time, "another_round", items=len(again))
+        return bool(again)
+
     def _give_up_if_tried(self, k: Remembered) -> None:
         if k.tries >= MAX_TRIES:
-            k.given_up = f"{k.tries} grasps failed"
+            k.tried_out = True
+            k.given_up = f"{k.tries + MAX_TRIES * k.rounds} grasps failed"
             self.log.add(self.d.time, "skip", reason=k.given_up)
 
     def trash(self, k: Remembered, lot) -> None:
@@ -434,6 +449,6 @@ def run(cfg: FloorRunConfig, model: Path | None = None, out_dir: Path | None = N
         k = r.next_item()
         if k is not None:
             r.pick(k)
-        elif not r.explore():
+        elif not r.explore() and not r.another_round():
             break
     return r.finish(time.perf_counter() - wall0)
