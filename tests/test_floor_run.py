@@ -101,7 +101,7 @@ def test_bench_run_takes_the_floor(tmp_path):
     assert "collection_rate_pooled" in agg["trash"] and "coverage" in agg["trash"]
 
 
-def test_items_tried_out_get_one_more_round_and_a_spot_lost_twice_is_not_learnt_again():
+def test_tried_out_items_get_another_round_and_phantoms_are_not_learnt():
     import numpy as np
 
     from wastesort.runs.floor import LOST_AT_MOST, MAX_TRIES, ROUNDS, FloorRun, Remembered
@@ -123,4 +123,9 @@ def test_items_tried_out_get_one_more_round_and_a_spot_lost_twice_is_not_learnt_
         r.known.append(ghost)
         r.forget(ghost)
     assert ghost not in r.known and r._times_lost(np.array([-1.05, 2.0, 0.0])) == LOST_AT_MOST
+    # The robot's own hand in the head camera's view is no item on the floor.
+    from types import SimpleNamespace as Obj
+
+    can, hand = Obj(p_WO=np.array([2.0, 0.0, 0.03])), Obj(p_WO=np.array([2.5, 0.0, 0.64]))
+    assert r._on_floor(Obj(objects=[can, hand])) == [can]
     r.eyes.close()

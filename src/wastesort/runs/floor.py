@@ -66,6 +66,10 @@ SAME_ITEM_M = 0.2  # a detection this near a remembered item is that item
 # first sighting, from afar, put a bottle 0.18 m from where it lay: seed 9305); a spot lost this
 # often is taken for a phantom of the detector's and not learnt again.
 LOST_AT_MOST = 2
+# Items lie on the floor: the centre of the tallest standing (a 0.28 m bottle) is 0.14 m up. The
+# head camera also shows the robot's own hand, which the detector took for an item 0.64 m up,
+# and masks that ran onto the far floor put centres 0.27–0.38 m up (seed 9301).
+CENTRE_ABOVE_FLOOR_M = 0.2
 # The TCP this high over a bin's rim as it opens: the Panda hand, 0.2 m across, met the rim of a
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
@@ -169,7 +173,7 @@ class FloorRun:
         for item in seen.items:
             if item >= 0:
                 self.ledger.seen(item)
-        for o in seen.objects:
+        for o in self._on_floor(seen):
             near = [k for k in self.known if np.linalg.norm((k.p_W - o.p_WO)[:2]) < SAME_ITEM_M]
             if near:
                 near[0].p_W, near[0].label = o.p_WO.copy(), o.bin.value
@@ -283,8 +287,13 @@ class FloorRun:
         self.stats["first_try_held"] += first
         self.trash(k, lot)
 
+    def _on_floor(self, seen) -> list:
+        """The objects of a look that can be items on the floor, by their centre's height."""
+        floor = self.eyes.settings.support
+        return [o for o in seen.objects if floor.height(o.p_WO) <= CENTRE_ABOVE_FLOOR_M]
+
     def _matching(self, seen, k: Remembered):
-        for n in by_nearness(seen.objects, k.p_W):
+        for n in by_nearness(self._on_floor(seen), k.p_W):
             if np.linalg.norm((n.object.p_WO - k.p_W)[:2]) < SAME_ITEM_M:
                 k.p_W = n.object.p_WO.copy()
                 return n
