@@ -33,7 +33,7 @@ from wastesort.motion.wholebody import WholeBodyController
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.sense.occupancy import GridSpec, OccupancyGrid
-from wastesort.skills.navigate import Navigator
+from wastesort.skills.navigate import VIEW_RANGE_M, Navigator
 from wastesort.skills.pick import follow
 from wastesort.skills.place import place
 from wastesort.skills.throw import bin_target
@@ -146,7 +146,7 @@ class FloorRun:
         self.hand = panda_hand()
         self.ctl = WholeBodyController(st.scene.model, st.arm)
         lay = st.layout
-        self.grid = OccupancyGrid(GridSpec(lay.room_size))
+        self.grid = OccupancyGrid(GridSpec(lay.room_size), max_range_m=VIEW_RANGE_M[1])
         self.r_base = float(np.hypot(*lay.base_footprint) / 2)
         limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
         self.nav = Navigator(st, self.grid, limits, self.r_base)

@@ -16,7 +16,10 @@ from wastesort.motion.base_path import BaseLimits, inflate, reachable, velocity_
 from wastesort.sense.occupancy import OccupancyGrid
 
 CONTROL_S = 0.05  # the base's velocity command is renewed this often
-VIEW_RANGE_M = (0.6, 3.0)  # floor the head camera sees well, ahead of the base
+# Floor the head camera sees well, ahead of the base: a can 2.5 m off spans 6 pixels of the
+# detector's 320-pixel input (4 at 3.5 m), and a room taken as seen to 3.5 m kept four items of
+# ten unfound (seed 9306).
+VIEW_RANGE_M = (0.6, 2.5)
 HALF_FOV_RAD = np.radians(35.0)  # of the head camera, across
 MIN_GAIN_CELLS = 25  # a viewpoint that would show fewer unseen cells is not worth driving to
 HEADINGS = 8
@@ -35,16 +38,19 @@ class Navigator:
         self.v_now = 0.0
 
     def _free_from_here(self, avoid_W) -> np.ndarray:
-        """The free cells, with the cells about the base freed that are no nearer any item of
-        `avoid_W` than the base is now: after a reach it may stand within an item's margin, and
-        must be able to drive out of it, not over it."""
+        """The free cells, with the cells about the base freed that are no nearer a wall or any
+        item of `avoid_W` than the base is now: after a reach it may stand within a wall's or an
+        item's margin (its footprint's circle is wider than the footprint), and must be able to
+        drive out of it, not into it."""
         free = ~self.blocked(avoid_W)
         spec = self.grid.spec
         gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
         cells = spec.centre(gx, gy)
         p = self.st.base_pose()[:2]
-        out = (np.linalg.norm(cells - p, axis=-1) < self.r_base + ITEM_MARGIN_M) & ~inflate(
-            self._walls(), self.r_base, spec.cell)  # fmt: skip
+        to_wall = ndimage.distance_transform_edt(~self._walls()) * spec.cell
+        ix, iy = spec.index(p)[0]
+        out = (np.linalg.norm(cells - p, axis=-1) < self.r_base + ITEM_MARGIN_M) & (
+            to_wall >= min(to_wall[ix, iy], self.r_base + WALL_MARGIN_M) - spec.cell)  # fmt: skip
         for q in avoid_W:
             q = np.asarray(q, float)[:2]
             out &= np.linalg.norm(cells - q, axis=-1) >= np.linalg.norm(p - q) - spec.cell
