@@ -40,6 +40,9 @@ class PerceptionSettings:
     min_points: int = 20  # fewer, and a mask is too small to place in 3D
     radius_m: float = 0.05  # views' centroids closer than this are one object
     voxel_m: float = 0.003
+    # Points higher than this above the support are no item's (the station's tallest): a mask
+    # run onto a wall behind an item lifts its cloud's centre off the floor.
+    max_height_m: float = np.inf
 
 
 @dataclass
@@ -79,7 +82,8 @@ def observe(
         eroded[window] = cv2.erode(mask[window].astype(np.uint8), k).astype(bool)
         mask = eroded if eroded.sum() >= s.min_points else mask
     grid_W = back_project_grid(frame.depth, mask, frame.K, frame.X_WC)
-    grid_W[support.height(grid_W) <= s.support_margin_m] = np.nan
+    h = support.height(grid_W)
+    grid_W[(h <= s.support_margin_m) | (h > s.max_height_m)] = np.nan
     return remove_grid_outliers(grid_W)
 
 

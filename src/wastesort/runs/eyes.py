@@ -41,8 +41,10 @@ class Eyes:
         cameras: tuple[str, ...] = ("overhead",),
         station: str = "conveyor",
         only_kinds: tuple[str, ...] | None = None,
+        max_height_m: float = float("inf"),
     ):
-        """`only_kinds`: the detector names every item one of these (see `Detector`)."""
+        """`only_kinds`: the detector names every item one of these (see `Detector`);
+        `max_height_m`: no item stands taller over the support (`PerceptionSettings`)."""
         sc = st.scene
         cam = st.layout.camera
         self.st = st
@@ -58,7 +60,8 @@ class Eyes:
             self.classifier = VlmClassifier(vlm or VlmSettings())
         else:
             self.classifier = DetectorClassifier()
-        self.settings = PerceptionSettings(support=support_plane(st, station))
+        self.settings = PerceptionSettings(support=support_plane(st, station),
+                                           max_height_m=max_height_m)  # fmt: skip
         self.looks = 0
         self.p_W_eye = None  # where the camera stood at the last look, with a single camera
         self.frames: list = []

@@ -70,6 +70,7 @@ LOST_AT_MOST = 2
 # head camera also shows the robot's own hand, which the detector took for an item 0.64 m up,
 # and masks that ran onto the far floor put centres 0.27–0.38 m up (seed 9301).
 CENTRE_ABOVE_FLOOR_M = 0.2
+ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # The TCP this high over a bin's rim as it opens: the Panda hand, 0.2 m across, met the rim of a
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
@@ -142,7 +143,8 @@ class FloorRun:
         # was left where it lay (seed 9301).
         carried = {b.bin for b in st.scene.bins}
         self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, ("head",), "floor",
-                         tuple(k for k in KINDS if bin_of(k) in carried))  # fmt: skip
+                         tuple(k for k in KINDS if bin_of(k) in carried),
+                         ITEM_HEIGHT_AT_MOST_M)  # fmt: skip
         self.hand = panda_hand()
         self.ctl = WholeBodyController(st.scene.model, st.arm)
         lay = st.layout
@@ -293,7 +295,9 @@ class FloorRun:
         return [o for o in seen.objects if floor.height(o.p_WO) <= CENTRE_ABOVE_FLOOR_M]
 
     def _matching(self, seen, k: Remembered):
-        for n in by_nearness(self._on_floor(seen), k.p_W):
+        # Partly hidden or not, the sighting nearest k is k: an item cut by the image's edge
+        # was dropped for another in full view, and lost where it lay (seed 9301).
+        for n in by_nearness(self._on_floor(seen), k.p_W, max_occluded=1.0):
             if np.linalg.norm((n.object.p_WO - k.p_W)[:2]) < SAME_ITEM_M:
                 k.p_W = n.object.p_WO.copy()
                 return n
