@@ -189,13 +189,16 @@ class Detector:
         self.kinds = KindClassifier(kinds, threads) if kinds is not None else None
         self.refine_masks = refine_masks
         self.multi_label = multi_label
-        allowed = set(KINDS if only_kinds is None else only_kinds)
-        unknown = sorted(allowed - set(KINDS))
-        if unknown:
-            raise ConfigError("only_kinds", f"unknown item kind {unknown[0]!r}")
-        materials = {material_of(k).value for k in allowed}
-        self.kind_mask = np.array([k in allowed for k in KINDS], float)
-        self.class_mask = np.array([n in allowed or n in materials for n in self.names], float)
+        # Masks over the classifier's kinds and the detector's own classes; None: any kind.
+        self.kind_mask = self.class_mask = None
+        if only_kinds is not None:
+            allowed = set(only_kinds)
+            unknown = sorted(allowed - set(KINDS))
+            if unknown:
+                raise ConfigError("only_kinds", f"unknown item kind {unknown[0]!r}")
+            materials = {material_of(k).value for k in allowed}
+            self.kind_mask = np.array([k in allowed for k in KINDS], float)
+            self.class_mask = np.array([n in allowed or n in materials for n in self.names], float)
 
     def detect_frames(self, frames) -> list[list[Detection]]:
         """Detections in each RGB-D frame's colour image, all views in one batch."""
@@ -270,8 +273,10 @@ class Detector:
         detector's times the classifier's probability of that kind, to KIND_CONFIDENCE_POWER.
         An item reported under several kinds is listed once per kind, best first."""
         patches = [self.kinds.patches(im, f[0], f[1]) for im, f in zip(images, found)]
-        p_all = self.kinds.probabilities(np.concatenate(patches)) * self.kind_mask
-        p_all /= np.maximum(p_all.sum(1, keepdims=True), 1e-12)
+        p_all = self.kinds.probabilities(np.concatenate(patches))
+        if self.kind_mask is not None:
+            p_all = p_all * self.kind_mask
+            p_all /= np.maximum(p_all.sum(1, keepdims=True), 1e-12)
         out, start = [], 0
         for boxes, masks, _, scores, _, _ in found:
             p = p_all[start : start + len(boxes)]
