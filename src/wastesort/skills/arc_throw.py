@@ -37,6 +37,7 @@ from wastesort.toss.release import BinTarget, TossLimits
 
 from .pick import SPEED_FRACTION, solve_in_branch
 from .throw import (
+    CLOSING_IN_TCP,
     TossOutcome,
     base_turned,
     let_go,
@@ -124,7 +125,7 @@ def release_state(drive, plan: ArcPlan, q0: np.ndarray, q_ready, v_max: np.ndarr
     X_now = drive.ik.fk(q0)
     R_ref = base_turned(X_now[:3, :3], X_now[:3, 3], plan.p_release_W, drive.p_W_base)
     reason = "release point unreachable"
-    headings = toss_rotations(plan.u_W, R_ref, (0.0, 1.0, 0.0))
+    headings = toss_rotations(plan.u_W, R_ref, CLOSING_IN_TCP)
     if plan.R_WT_release is not None:  # the tool turns anyway: first what the search checked
         headings = [plan.R_WT_release, *headings]
     seed = q0 if plan.q_release is None else plan.q_release  # the rates the search checked

@@ -17,7 +17,7 @@ from wastesort.stations.stage import run_for, start_state
 from wastesort.toss.release import BinTarget
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
-from .throw import base_turned, toss_rotations, touches_pads
+from .throw import CLOSING_IN_TCP, base_turned, toss_rotations, touches_pads
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,6 @@ def ready_facing(station, p_W) -> np.ndarray:
     return turned
 
 
-CLOSING_IN_TCP = np.array([0.0, 1.0, 0.0])
 # An opening this much longer one way than the other has a long side to drop along; nearer
 # square (the conveyor's bins, 1.3), the heading that turns the wrist least serves.
 OBLONG = 1.5

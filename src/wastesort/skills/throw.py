@@ -20,6 +20,8 @@ from wastesort.world.parts import WALL_M, BinSite
 
 from .pick import SPEED_FRACTION, follow, solve_in_branch
 
+CLOSING_IN_TCP = (0.0, 1.0, 0.0)  # the parallel grippers' closing axis in their TCP frame
+
 
 @dataclass(frozen=True)
 class TossOutcome:
@@ -86,7 +88,7 @@ def plan_bin_tosses(
     limits: TossLimits,
     noise: ReleaseNoise,
     grid: TossGrid = TossGrid(),
-    closing_in_tcp=(0.0, 1.0, 0.0),
+    closing_in_tcp=CLOSING_IN_TCP,
     keep: int = 3,
     flight_ratio: float = 1.0,
 ) -> list[TossPlan]:
@@ -140,7 +142,7 @@ def at_ratio(
 
 
 def can_follow(
-    station, plan: TossPlan, limits: TossLimits, closing_in_tcp=(0.0, 1.0, 0.0), q0=None
+    station, plan: TossPlan, limits: TossLimits, closing_in_tcp=CLOSING_IN_TCP, q0=None
 ) -> bool:
     """Can the arm, from q0 (where it stands now if None), run this toss within its limits?"""
     q0 = station.drive.state.q(station.scene.data) if q0 is None else q0
@@ -190,7 +192,7 @@ def toss(
     item: int,
     plans: list[TossPlan],
     rim_z: float,
-    closing_in_tcp=(0.0, 1.0, 0.0),
+    closing_in_tcp=CLOSING_IN_TCP,
     limits: TossLimits = TossLimits(),
     watch_s: float = 2.0,
     speed_fraction: float = SPEED_FRACTION,
