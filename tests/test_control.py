@@ -125,9 +125,10 @@ def test_empty_close_holds_nothing():
     st.run(1.0)
     d = st.scene.data
     assert st.drive.gripper.held_body(d) is None
-    # Pads pressed on each other: both sense a force, but the fingers met, so nothing is held.
+    # Pads pressed on each other press on nothing that counts, and the fingers met.
     reading = st.drive.gripper.read(d)
-    assert min(reading.left_n, reading.right_n) > 1.0
+    assert reading.left_n == reading.right_n == 0.0
+    assert reading.gap_m <= st.drive.gripper.pads.closed_gap_m + 1e-3
     assert not st.drive.gripper.holds(d)
     assert st.scene.model.opt.noslip_iterations == 0  # pads on each other hold nothing
     assert d.ctrl[st.drive.gripper.act] == st.drive.gripper.pads.closed_ctrl  # ran to the end stop

@@ -167,3 +167,29 @@ def test_a_base_left_nearer_a_wall_than_its_margin_can_still_drive_away_but_not_
     r = reachable(spec, nav._free_from_here([]), p)
     assert r.path_to(*spec.index(np.array([p[0], 0.0]))[0]) is not None  # out to the room
     assert r.path_to(*spec.index(np.array([p[0], -3.8]))[0]) is None  # not into the wall
+
+
+def test_the_arm_plans_round_the_bins_it_carries_and_its_shut_fingers_are_no_touch():
+    """The arm-only model the plans are checked in holds the bins on the base: the way back to
+    ready from a drop that the straight joint move would take through a bin's wall (seed 9308's
+    drop joints) rises first, and the open hand touches no bin on the way."""
+    from wastesort.motion.trajectory import plan_joint_move
+    from wastesort.skills.pick import follow
+    from wastesort.skills.place import back_to_ready
+
+    st = _floor(items=1)
+    d, drive, m = st.scene.data, st.drive, st.scene.model
+    q_ready = np.asarray(st.layout.arm_ready, float)
+    assert not drive.ik.touches_itself(q_ready)  # the Panda's fingers shut on each other
+    q_drop = np.array([-0.6086, 0.7766, -2.321, -2.2163, 0.5391, 1.6185, 0.8017])
+    follow(st, plan_joint_move(drive.state.q(d), q_drop, drive.limits_for(q_ready, q_drop), 0.5),
+           0.2)  # fmt: skip
+    straight = plan_joint_move(q_drop, q_ready, drive.limits_for(q_drop, q_ready), 0.8)
+    assert drive.ik.first_self_touch(straight.trajectory) is not None
+    bins = {m.body(b.name).id for b in st.scene.bins}
+    touched = []
+    st.watchers.append(lambda: touched.extend((set().union(*drive.gripper.pad_forces(d)[2:])
+                                               & bins)))  # fmt: skip
+    assert back_to_ready(st, 0.8)
+    assert not touched
+    assert np.abs(drive.state.q(d) - q_ready).max() < 0.02

@@ -96,13 +96,18 @@ class Gripper:
         self.closing, self.target_force, self._grip = True, force_n, None
 
     def pad_forces(self, data: mujoco.MjData) -> tuple[float, float, set[int], set[int]]:
-        """Normal force on each pad (N) and the bodies each pad touches."""
+        """Normal force on each pad (N) and the bodies each pad touches, but the other pad: a
+        pad pressed on the other finger holds nothing (fingers shut past each other read 1100 N a
+        pad at a 2 cm gap, and every grasp after as held, seed 9308)."""
         f = [0.0, 0.0]
         touched: tuple[set[int], set[int]] = (set(), set())
+        pads = {self.left, self.right}
         for i in range(data.ncon):
             c = data.contact[i]
             b1 = self.model.geom_bodyid[c.geom[0]]
             b2 = self.model.geom_bodyid[c.geom[1]]
+            if {b1, b2} == pads:
+                continue
             for side, pad in enumerate((self.left, self.right)):
                 if pad in (b1, b2):
                     mujoco.mj_contactForce(self.model, data, i, self._force)

@@ -31,12 +31,35 @@ class IKResult:
 
 
 def arm_model(
-    attach: Callable[..., ArmUnit], pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)
+    attach: Callable[..., ArmUnit],
+    pos=(0.0, 0.0, 0.0),
+    quat=(1.0, 0.0, 0.0, 0.0),
+    carried: Callable[[mujoco.MjsBody], object] | None = None,
 ) -> tuple[mujoco.MjModel, ArmUnit]:
-    """The arm alone (same Menagerie model, same mount pose in W) for kinematics."""
+    """The arm alone (same Menagerie model, same mount pose in W) for kinematics, with the fixed
+    parts `carried` adds to the world body (the robot's own bins), which the arm must not touch."""
     spec = new_world_spec("arm_kinematics")
     unit = attach(spec, spec.worldbody.add_frame(pos=list(pos), quat=list(quat)))
+    # The gripper's parts among themselves are no touch of the arm's: the kinematic model
+    # leaves the gripper where qpos0 has it, the Panda's fingers shut on each other, where their
+    # contact comes and goes with rounding (present at one mount, absent 0.16 m along).
+    model = spec.compile()
+    wrist = model.joint(unit.joints[-1]).bodyid[0]
+    gripper = [b for b in range(model.nbody) if b != wrist and _below(model, b, wrist)]
+    for k, b1 in enumerate(gripper):
+        for b2 in gripper[k + 1 :]:
+            spec.add_exclude(bodyname1=model.body(b1).name, bodyname2=model.body(b2).name)
+    if carried is not None:
+        carried(spec.worldbody)
     return spec.compile(), unit
+
+
+def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return False
 
 
 def se3_error(X_target: np.ndarray, X: np.ndarray) -> tuple[float, float]:
@@ -70,8 +93,9 @@ class ArmIK:
         self.configuration.update(qfull)
 
     def touches_itself(self, q: np.ndarray) -> bool:
-        """Whether the arm at joint angles q touches its own links or gripper: MuJoCo's
-        collision pass on the arm-only model, where every contact is one of the arm's own."""
+        """Whether the arm at joint angles q touches its own links, its gripper or the fixed
+        parts it carries: MuJoCo's collision pass on the arm-only model, where every contact is
+        one of the arm's own."""
         self._pose(q)
         mujoco.mj_collision(self.model, self.configuration.data)
         return self.configuration.data.ncon > 0

@@ -28,14 +28,12 @@ from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import panda_hand
 from wastesort.grasp.planners import plan
 from wastesort.motion.base_path import BaseLimits
-from wastesort.motion.trajectory import plan_joint_move
 from wastesort.motion.wholebody import WholeBodyController
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.sense.occupancy import GridSpec, OccupancyGrid
 from wastesort.skills.navigate import VIEW_RANGE_M, Navigator
-from wastesort.skills.pick import follow
-from wastesort.skills.place import place
+from wastesort.skills.place import back_to_ready, place
 from wastesort.skills.throw import bin_target
 from wastesort.skills.whole_body_pick import whole_body_pick
 from wastesort.toss.release import BinTarget
@@ -211,13 +209,15 @@ class FloorRun:
         return min(todo, key=lambda k: np.linalg.norm(k.p_W[:2] - p), default=None)
 
     def approach(self, k: Remembered, standoff: float) -> bool:
-        """Drive to a standoff from k facing it, by the shortest free way."""
+        """Drive to a standoff from k facing it, by the shortest free way, k avoided too (the
+        standoffs lie beyond its margin): a standoff on k's far side was reached across k, the
+        chassis pushing it (seed 3)."""
         p_here = self.st.base_pose()[:2]
         u0 = np.arctan2(*(p_here - k.p_W[:2])[::-1])
         for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
             a = u0 + off + k.rounds * np.pi / 2
             p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
-            if self.nav.go_to(p, float(a + np.pi), self.avoid(k)):
+            if self.nav.go_to(p, float(a + np.pi), self.avoid()):
                 return True
         return False
 
@@ -352,12 +352,7 @@ class FloorRun:
         self.to_ready()
 
     def to_ready(self) -> None:
-        drive = self.st.drive
-        q = drive.state.q(self.d)
-        q_ready = np.asarray(self.st.layout.arm_ready, float)
-        move = plan_joint_move(q, q_ready, drive.limits_for(q, q_ready), 0.8)
-        if move.ok:
-            follow(self.st, move, settle_s=0.1)
+        back_to_ready(self.st, 0.8)
 
     # --- the books ----------------------------------------------------------------------------
 

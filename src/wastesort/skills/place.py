@@ -102,14 +102,14 @@ def place(
     pose = drop_pose(station, target, above_m, q0)
     if pose is None:
         return PlaceOutcome(False, "no reachable drop point over the bin")
-    moves = _moves_to(drive, [q0, pose[0]], qd0, qdd0, speed_fraction)
+    moves = joint_moves(drive, [q0, pose[0]], qd0, qdd0, speed_fraction)
     if isinstance(moves, PlanResult):
         return PlaceOutcome(False, moves.reason)
     if any(drive.ik.first_self_touch(m.trajectory) is not None for m in moves):
         # The straight way would press the wrist into the gripper, and the servo would push on
         # at its torque limit (seed 7005): go round by the ready pose facing the bin.
         q_via = ready_facing(station, target.p_W)
-        detour = _moves_to(drive, [q0, q_via, pose[0]], qd0, qdd0, speed_fraction)
+        detour = joint_moves(drive, [q0, q_via, pose[0]], qd0, qdd0, speed_fraction)
         moves = moves if isinstance(detour, PlanResult) else detour
     for m in moves[:-1]:
         follow(station, m, settle_s=0.0)
@@ -120,7 +120,9 @@ def place(
     return PlaceOutcome(True, "", held)
 
 
-def _moves_to(drive, q_points, qd0, qdd0, speed_fraction: float) -> list[PlanResult] | PlanResult:
+def joint_moves(
+    drive, q_points, qd0=None, qdd0=None, speed_fraction: float = SPEED_FRACTION
+) -> list[PlanResult] | PlanResult:
     """Joint moves through `q_points`, from (q̇0, q̈0) at the first, at rest at each after it;
     or the first move that failed."""
     moves = []
@@ -132,3 +134,45 @@ def _moves_to(drive, q_points, qd0, qdd0, speed_fraction: float) -> list[PlanRes
             return move
         moves.append(move)
     return moves
+
+
+# Rises of the TCP, straight up, tried before the way back to ready from over a bin on the
+# robot's back, where the straight joint move would sweep the hand through a bin's wall.
+CLEAR_RISES_M = (0.1, 0.2, 0.3)
+
+
+def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
+    """From where the arm stands to its ready pose by a move that touches neither the arm nor
+    the parts it carries (the bins on a mobile base), rising first if the straight one would;
+    the straight move if no rise clears. False if no move could be planned."""
+    drive, d = station.drive, station.scene.data
+    q0 = start_state(drive, d)[0]
+    q_ready = np.asarray(station.layout.arm_ready, float)
+    chosen = None
+    for rise in (0.0, *CLEAR_RISES_M):
+        via = _risen(drive, q0, rise)
+        way = None if via is None else joint_moves(drive, [q0, *via, q_ready],
+                                                   speed_fraction=speed_fraction)  # fmt: skip
+        if way is None or isinstance(way, PlanResult):
+            continue
+        chosen = chosen or way
+        if all(drive.ik.first_self_touch(m.trajectory) is None for m in way):
+            chosen = way
+            break
+    if chosen is None:
+        return False
+    for m in chosen[:-1]:
+        follow(station, m, settle_s=0.0)
+    follow(station, chosen[-1], settle_s=0.1)
+    return True
+
+
+def _risen(drive, q0: np.ndarray, rise_m: float) -> list[np.ndarray] | None:
+    """[] for no rise; else [joints] with the TCP `rise_m` straight above where q0 has it, or
+    None where IK finds none."""
+    if rise_m <= 0.0:
+        return []
+    X = drive.ik.fk(q0)
+    X[2, 3] += rise_m
+    ik = drive.ik.solve(X, q0)
+    return [ik.q] if ik.ok else None

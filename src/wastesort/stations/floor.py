@@ -71,7 +71,11 @@ class FloorStation:
         poses = _scatter(rng, layout, obstacles)
         items, _ = add_items(spec, rng, layout.kinds, poses)
         scene = compile_scene(spec, items, bins, cameras)
-        drive = drive_arm(scene, arm, layout.arm_ready, attach, mount)
+        # The arm's plans are checked against the bins it carries: on the way back from a drop
+        # the open hand swept through a bin's wall, which shut the fingers past each other
+        # (seed 9308), and every later grasp read as held.
+        carried = functools.partial(add_bins, layout=layout)
+        drive = drive_arm(scene, arm, layout.arm_ready, attach, mount, carried=carried)
         for it in items:  # lie each item down at its real size, now that sizes are known
             ext = np.asarray(it.extents)
             q = resting_quat(rng, ext)
@@ -167,15 +171,19 @@ def _add_mobile_base(
     v_max = (layout.base_speed, layout.base_speed, layout.base_turn_rate)
     for j, kv, v in zip(BASE_JOINTS, (1.0e4, 1.0e4, 2.0e3), v_max):
         add_velocity_actuator(spec, j, j, kv=kv, v_max=v)
-    # Three bins side by side on the rear half of the top plate, as on GarbageNet's robot.
+    return base, add_bins(base, layout)
+
+
+def add_bins(parent: mujoco.MjsBody, layout: FloorLayout) -> list[BinSite]:
+    """Three bins side by side on the rear half of the top plate, as on GarbageNet's robot, in
+    the base frame: on the base, and in the arm-only model the arm's plans are checked in."""
+    lx, ly = layout.base_footprint
     bx, by = lx / 2 - 0.06, ly / 3
-    bins = [
-        add_bin(
-            base, f"bin_{k.value}", k, (-lx / 4 - 0.02, (1 - i) * by, hz), (bx, by - 0.01, 0.22)
-        )
+    return [
+        add_bin(parent, f"bin_{k.value}", k, (-lx / 4 - 0.02, (1 - i) * by, layout.base_height),
+                (bx, by - 0.01, 0.22))  # fmt: skip
         for i, k in enumerate((Bin.PAPER, Bin.METAL, Bin.PLASTIC))
     ]
-    return base, bins
 
 
 def _gap_to_box(p: np.ndarray, box) -> float:

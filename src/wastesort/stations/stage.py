@@ -133,14 +133,17 @@ def drive_arm(
     attach,
     mount_pos,
     mount_quat=(1, 0, 0, 0),
+    carried=None,
 ) -> ArmDrive:
-    """Put the arm at `q_ready` with its gripper open, and a servo holding it there."""
+    """Put the arm at `q_ready` with its gripper open, and a servo holding it there. `carried`
+    adds, to a body in the arm's mounting frame, the fixed parts the arm moves among (the bins
+    on a mobile base's back), so that its plans are checked against them."""
     home_arm(scene, unit, q_ready)
     limits = LIMITS[unit.robot]
     state = ArmState(scene.model, unit)
     gripper = Gripper(scene.model, unit)
     gripper.open(scene.data)
-    ik_model, ik_unit = arm_model(attach, mount_pos, mount_quat)
+    ik_model, ik_unit = arm_model(attach, mount_pos, mount_quat, carried)
     servo = JointServo(state, limits, np.asarray(q_ready, float))
     budget = INERTIA_BUDGETS.get(unit.robot)
     pose_limits = None
@@ -153,11 +156,15 @@ def drive_arm(
 
 def start_state(drive, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, q̇, q̈) a new plan for the arm starts from: the servo's running plan at this instant
-    (the arm braking after a throw, say), or the measured joints at rest once it holds still."""
+    (the arm braking after a throw, say), or the measured joints at rest once it holds still,
+    held inside their position limits: the whole-body controller can press a joint onto its
+    stop and MuJoCo's soft limit lets it a hair past (q[1] 1.763 against 1.7628, seed 9300),
+    which the planner refuses as a start, leaving the arm out where the head camera sees it."""
     planned = drive.servo.planned(data.time)
     if planned is not None:
         return planned
-    q = drive.state.q(data)
+    lim = drive.servo.limits
+    q = np.clip(drive.state.q(data), lim.q_min, lim.q_max)
     return q, np.zeros_like(q), np.zeros_like(q)
 
 
