@@ -188,8 +188,39 @@ def test_the_arm_plans_round_the_bins_it_carries_and_its_shut_fingers_are_no_tou
     assert drive.ik.first_self_touch(straight.trajectory) is not None
     bins = {m.body(b.name).id for b in st.scene.bins}
     touched = []
-    st.watchers.append(lambda: touched.extend((set().union(*drive.gripper.pad_forces(d)[2:])
-                                               & bins)))  # fmt: skip
+
+    def on_bins():
+        _, _, left, right = drive.gripper.pad_forces(d)
+        touched.extend((left | right) & bins)
+
+    st.watchers.append(on_bins)
     assert back_to_ready(st, 0.8)
     assert not touched
     assert np.abs(drive.state.q(d) - q_ready).max() < 0.02
+
+
+def test_a_base_near_a_wall_drives_out_as_it_stands_before_it_turns():
+    """Nearer a wall than its circle's radius, a turn would sweep the chassis's corners into the
+    wall: the base drives out sideways first, and touches nothing on its way."""
+    from wastesort.runs.collisions import Collisions
+    from wastesort.skills.navigate import Navigator
+
+    st = _floor(items=1)
+    d = st.scene.data
+    d.joint("base/y").qpos[0] = -4.0 + 0.36  # the long side 0.05 m off the wall
+    mujoco.mj_forward(st.scene.model, d)
+    grid = OccupancyGrid(GridSpec(st.layout.room_size))
+    r_base = float(np.hypot(*st.layout.base_footprint) / 2)
+    nav = Navigator(st, grid, BaseLimits(), r_base)
+    hits = Collisions(st)
+    st.watchers.append(hits)
+    p = st.base_pose()[:2]
+    assert nav.go_to(p + (1.0, 1.2), np.pi / 2)
+    assert hits.count == 0
+    assert np.linalg.norm(st.base_pose()[:2] - (p + (1.0, 1.2))) < 0.05
+
+
+def test_the_velocity_law_without_turning_keeps_its_heading_and_goes_any_way():
+    v = velocity_toward(np.array([0.0, 0.0, 0.0]), np.array([-2.0, 0.0]), None, BaseLimits(),
+                        1.0, 0.05, turn=False)  # fmt: skip
+    assert v[2] == 0.0 and v[0] < -0.5  # backwards, at speed, not turning round first

@@ -109,19 +109,22 @@ def wrap(angle: float) -> float:
 
 
 def velocity_toward(pose: np.ndarray, p_goal: np.ndarray, yaw_goal: float | None,
-                    limits: BaseLimits, v_now: float, dt: float) -> np.ndarray:  # fmt: skip
+                    limits: BaseLimits, v_now: float, dt: float,
+                    turn: bool = True) -> np.ndarray:  # fmt: skip
     """(ẋ, ẏ, yaw rate) in W taking the base from `pose` (x, y, yaw) to p_goal: straight at it at
     the speed that can still stop there (and ramped up from v_now), turning to face the way it
     goes (or to yaw_goal in the last half metre, if given). Farther out it drives only while
-    facing within 45° of its heading, so the head camera looks where the base goes."""
+    facing within 45° of its heading, so the head camera looks where the base goes. With
+    `turn` False it keeps its heading and goes any way (the base is holonomic)."""
     e = np.asarray(p_goal, float) - pose[:2]
     dist = float(np.linalg.norm(e))
     heading = float(np.arctan2(e[1], e[0])) if dist > 1e-6 else pose[2]
     face = yaw_goal if (yaw_goal is not None and dist < 0.5) else heading
-    turn = wrap(face - pose[2])
-    w = float(np.clip(2.5 * turn, -limits.turn_rate, limits.turn_rate))
+    w = float(np.clip(2.5 * wrap(face - pose[2]), -limits.turn_rate, limits.turn_rate))
     v = min(limits.speed, np.sqrt(2 * limits.accel * dist), v_now + limits.accel * dt, 2.0 * dist)
-    if abs(wrap(heading - pose[2])) > np.pi / 4 and dist > 0.5:
+    if not turn:
+        w = 0.0
+    elif abs(wrap(heading - pose[2])) > np.pi / 4 and dist > 0.5:
         v = 0.0  # the last half metre it may go any way: sideways or back onto its goal
     u = e / dist if dist > 1e-6 else np.zeros(2)
     return np.array([v * u[0], v * u[1], w])

@@ -36,6 +36,7 @@ class Navigator:
         self.path_W: list[np.ndarray] = [station.base_pose()[:2].copy()]
         self.distance_m = 0.0
         self.v_now = 0.0
+        self._wall_distance: tuple[np.ndarray, np.ndarray] | None = None
 
     def _free_from_here(self, avoid_W) -> np.ndarray:
         """The free cells, with the cells about the base freed that are no nearer a wall or any
@@ -47,7 +48,7 @@ class Navigator:
         gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
         cells = spec.centre(gx, gy)
         p = self.st.base_pose()[:2]
-        to_wall = ndimage.distance_transform_edt(~self._walls()) * spec.cell
+        to_wall = self.wall_distance()
         ix, iy = spec.index(p)[0]
         out = (np.linalg.norm(cells - p, axis=-1) < self.r_base + ITEM_MARGIN_M) & (
             to_wall >= min(to_wall[ix, iy], self.r_base + WALL_MARGIN_M) - spec.cell)  # fmt: skip
@@ -60,6 +61,15 @@ class Navigator:
         occ = self.grid.occupied.copy()
         occ[[0, -1], :] = occ[:, [0, -1]] = True
         return occ
+
+    def wall_distance(self) -> np.ndarray:
+        """Each cell's distance (m) to the nearest wall or obstacle cell, kept until the grid's
+        occupied cells change."""
+        walls = self._walls()
+        if self._wall_distance is None or not np.array_equal(self._wall_distance[0], walls):
+            dist = ndimage.distance_transform_edt(~walls) * self.grid.spec.cell
+            self._wall_distance = (walls, dist)
+        return self._wall_distance[1]
 
     def blocked(self, avoid_W=()) -> np.ndarray:
         """Cells the base's centre must keep off: near a wall or obstacle it has seen, or near
@@ -78,7 +88,7 @@ class Navigator:
         from a wall or obstacle it has seen, or from one of the items `avoid_W`, no motion
         toward it."""
         spec = self.grid.spec
-        dist = ndimage.distance_transform_edt(~self._walls()) * spec.cell
+        dist = self.wall_distance()
         gx, gy = np.gradient(dist)
         items = np.array([np.asarray(p, float)[:2] for p in avoid_W]).reshape(-1, 2)
 
@@ -104,7 +114,8 @@ class Navigator:
     def drive_path(self, path: list[np.ndarray], yaw_goal: float | None, most_s: float = 30.0):
         """Along `path` (points in W, the first where the base stands), facing yaw_goal at its
         end; then halt."""
-        st = self.st
+        st, spec = self.st, self.grid.spec
+        to_wall = self.wall_distance()
         t_end = self.d.time + most_s
         for i, p in enumerate(path[1:], 1):
             last = i == len(path) - 1
@@ -114,8 +125,13 @@ class Navigator:
                 turn = 0.0 if yaw_goal is None else abs(wrap(yaw_goal - pose[2]))
                 if (not last and dist < 0.15) or (last and dist < 0.03 and turn < 0.05):
                     break
+                # Nearer a wall than its circle's radius and margin (a reach can leave it so),
+                # a turn would sweep the chassis's corners into it: it drives out as it stands
+                # (the chassis pushed a wall for 30 s, turning to go, seed 9300).
+                ix, iy = spec.index(pose[:2])[0]
+                tight = to_wall[ix, iy] < self.r_base + WALL_MARGIN_M
                 v = velocity_toward(pose, p, yaw_goal if last else None, self.limits, self.v_now,
-                                    CONTROL_S)  # fmt: skip
+                                    CONTROL_S, turn=not tight)  # fmt: skip
                 self.v_now = float(np.hypot(*v[:2]))
                 st.set_base_velocity(v)
                 st.run(CONTROL_S)
