@@ -153,7 +153,8 @@ def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held(
     assert [b.name for b in sc.bins if b.contains(sc.model, d, sc.p_W(0))] == ["bin_paper"]
 
 
-def test_a_base_left_nearer_a_wall_than_its_margin_can_still_drive_away_but_not_closer():
+def _base_beside_a_wall():
+    """A room's station with its base's long side 0.05 m off the wall, and its navigator."""
     from wastesort.skills.navigate import Navigator
 
     st = _floor(items=1)
@@ -163,7 +164,12 @@ def test_a_base_left_nearer_a_wall_than_its_margin_can_still_drive_away_but_not_
     grid = OccupancyGrid(GridSpec(st.layout.room_size))
     r_base = float(np.hypot(*st.layout.base_footprint) / 2)
     nav = Navigator(st, grid, BaseLimits(), r_base)
-    spec, p = grid.spec, st.base_pose()[:2]
+    return st, nav
+
+
+def test_a_base_left_nearer_a_wall_than_its_margin_can_still_drive_away_but_not_closer():
+    st, nav = _base_beside_a_wall()
+    spec, p = nav.grid.spec, st.base_pose()[:2]
     r = reachable(spec, nav._free_from_here([]), p)
     assert r.path_to(*spec.index(np.array([p[0], 0.0]))[0]) is not None  # out to the room
     assert r.path_to(*spec.index(np.array([p[0], -3.8]))[0]) is None  # not into the wall
@@ -203,15 +209,8 @@ def test_a_base_near_a_wall_drives_out_as_it_stands_before_it_turns():
     """Nearer a wall than its circle's radius, a turn would sweep the chassis's corners into the
     wall: the base drives out sideways first, and touches nothing on its way."""
     from wastesort.runs.collisions import Collisions
-    from wastesort.skills.navigate import Navigator
 
-    st = _floor(items=1)
-    d = st.scene.data
-    d.joint("base/y").qpos[0] = -4.0 + 0.36  # the long side 0.05 m off the wall
-    mujoco.mj_forward(st.scene.model, d)
-    grid = OccupancyGrid(GridSpec(st.layout.room_size))
-    r_base = float(np.hypot(*st.layout.base_footprint) / 2)
-    nav = Navigator(st, grid, BaseLimits(), r_base)
+    st, nav = _base_beside_a_wall()
     hits = Collisions(st)
     st.watchers.append(hits)
     p = st.base_pose()[:2]

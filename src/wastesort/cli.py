@@ -445,7 +445,7 @@ def fit_grasp_scorer(
 @app.command("run")
 @user_errors
 def run_station(
-    station: str = typer.Option("conveyor", help="conveyor | pedestals | floor"),
+    station: str = typer.Option("conveyor", help=STATION_HELP),
     placement: str | None = typer.Option(
         None, help="toss (the default) | place (pedestals: into the collection bin)"
     ),
@@ -798,7 +798,7 @@ def fit_toss_residual(
 @bench_app.command("run")
 @user_errors
 def bench_run(
-    station: str = typer.Option("conveyor", help="conveyor | pedestals"),
+    station: str = typer.Option("conveyor", help=STATION_HELP),
     episodes: int = typer.Option(4, help="Episodes per placement, each with its own seed."),
     workers: int = typer.Option(1, help="Processes."),
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
