@@ -223,3 +223,28 @@ def test_the_velocity_law_without_turning_keeps_its_heading_and_goes_any_way():
     v = velocity_toward(np.array([0.0, 0.0, 0.0]), np.array([-2.0, 0.0]), None, BaseLimits(),
                         1.0, 0.05, turn=False)  # fmt: skip
     assert v[2] == 0.0 and v[0] < -0.5  # backwards, at speed, not turning round first
+
+
+@pytest.mark.parametrize("floor_pulled", [True, False])
+def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floor_posture(
+    floor_pulled,
+):
+    """Pulled toward the home pose, the base stands where the pre-grasp wants it and the
+    Panda's shoulder meets its stop short of a grasp on the floor 0.95 m ahead; pulled toward
+    the floor posture, the TCP lands on it."""
+    from wastesort.grasp.candidate import Grasp
+    from wastesort.grasp.hand import panda_hand
+    from wastesort.motion.wholebody import WholeBodyController
+    from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
+
+    st = _floor(items=1)
+    X = np.eye(4)
+    X[:3, :3] = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]  # approach down, closing across the base
+    X[:3, 3] = (0.95, 0.0, 0.02)  # the floor within 1 m of the start is clear of items
+    posture = floor_posture(st) if floor_pulled else None
+    ctl = WholeBodyController(st.scene.model, st.arm, q_posture=posture)
+    out = whole_body_pick(st, ctl, Grasp(X, 0.05, 1.0, "test"), panda_hand())
+    if floor_pulled:
+        assert out.reached and out.ee_error_m < 0.005
+    else:
+        assert out.ee_error_m > 0.015

@@ -167,6 +167,7 @@ class WholeBodyController:
         # 1/s², null-space pull of the arm towards its posture: what leaves the base to carry the
         # motion under base priority (25 gives base shares 0.50 / 0.40, 60 gives 0.54 / 0.45).
         posture_gain: float = 60.0,
+        q_posture: np.ndarray | None = None,  # the null space's pull; the arm's home if None
     ):
         names = tuple(base_joints) + tuple(arm.joints)
         if len(base_joints) != 3 or len(arm.joints) != 7:
@@ -178,7 +179,7 @@ class WholeBodyController:
         self.arm_act = np.array([model.actuator(a).id for a in arm.actuators])
         self.site = model.site(arm.tcp_site).id
         self.link1 = model.jnt_bodyid[model.joint(arm.joints[0]).id]
-        self.q_posture = np.array(arm.home, dtype=float)
+        self.q_posture = np.array(arm.home if q_posture is None else q_posture, dtype=float)
         self.posture_gain = posture_gain
         self.M_adm = np.array(admittance.M_adm, dtype=float)
         self.D_adm = np.array(admittance.D_adm, dtype=float)

@@ -35,7 +35,7 @@ from wastesort.sense.occupancy import GridSpec, OccupancyGrid
 from wastesort.skills.navigate import VIEW_RANGE_M, Navigator
 from wastesort.skills.place import back_to_ready, place
 from wastesort.skills.throw import bin_target
-from wastesort.skills.whole_body_pick import whole_body_pick
+from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
 from wastesort.toss.release import BinTarget
 from wastesort.world.config_file import station_layout
 from wastesort.world.taxonomy import KINDS, bin_of
@@ -73,6 +73,10 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
+# GPD's best hands by score that `upright_first` orders: its best 10 left out the upright hands
+# that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
+# edge coming first.
+GRASPS_RANKED = 100
 
 
 PLACEMENTS = ("trash",)  # into the bins on the robot's back
@@ -144,7 +148,7 @@ class FloorRun:
                          tuple(k for k in KINDS if bin_of(k) in carried),
                          ITEM_HEIGHT_AT_MOST_M)  # fmt: skip
         self.hand = panda_hand()
-        self.ctl = WholeBodyController(st.scene.model, st.arm)
+        self.ctl = WholeBodyController(st.scene.model, st.arm, q_posture=floor_posture(st))
         lay = st.layout
         self.grid = OccupancyGrid(GridSpec(lay.room_size), max_range_m=VIEW_RANGE_M[1])
         self.r_base = float(np.hypot(*lay.base_footprint) / 2)
@@ -246,7 +250,8 @@ class FloorRun:
             self.log.add(d.time, "sparse_cloud", points=len(target.sample_points_W))
         others = [o.p_W for o in seen.objects if o is not target.object]
         cons = GraspConstraints(support=self.eyes.settings.support, viewpoint_W=self.eyes.p_W_eye,
-                                obstacles_W=np.vstack(others) if others else None)  # fmt: skip
+                                obstacles_W=np.vstack(others) if others else None,
+                                max_grasps=GRASPS_RANKED)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
         grasp = _untried(got.grasps, k, target.object.p_WO)

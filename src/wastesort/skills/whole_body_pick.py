@@ -28,6 +28,10 @@ from wastesort.motion.wholebody import (
 from .pick import flipped
 
 REACH_S = (4.0, 2.5)  # the two sub-phases' durations: quintic over 3/4, then settling
+# The posture the controller's null space pulls the arm toward while it reaches the floor: the
+# TCP pointing down this far ahead of the arm's mount and this high over the floor.
+FLOOR_POSTURE_AHEAD_M = 0.45
+FLOOR_POSTURE_HIGH_M = 0.15
 REACH_TOL_M = (0.02, 0.006)  # the TCP this near its set-point ends a sub-phase early
 
 
@@ -85,3 +89,23 @@ def _hold_still(station, ctl: WholeBodyController) -> None:
     station.set_base_velocity((0.0, 0.0, 0.0))
     ctl.reset(d)
     station.drive.servo.hold(station.drive.state.q(d))
+
+
+def floor_posture(station) -> np.ndarray | None:
+    """Arm joints with the TCP pointing down over the floor ahead of the mount: the posture
+    the whole-body controller's null space pulls toward while it reaches down. Pulled to the
+    Menagerie home pose (the hand 0.9 m up), the base stood where the pre-grasp wanted it and
+    the Panda's shoulder pressed on its stop 2 cm over a grasp on the floor (TCP errors 6–25 mm);
+    pulled to this one, 1–2 mm (`tests/test_floor_parts.py`). One item a room, the base 0.95 m
+    off, truth masks, with GPD's best 100 hands ordered upright first: 37 of 54 held over eight
+    kinds, against 19 of 54 before (a script over `whole_body_pick`, 2026-12-22). IK in the base
+    frame, from the station's calibrated mount; None where IK finds no such pose."""
+    drive = station.drive
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # the TCP's z down, its closing axis across
+    X[:3, 3] = drive.p_W_base + (FLOOR_POSTURE_AHEAD_M, 0.0, -drive.p_W_base[2])
+    X[2, 3] += FLOOR_POSTURE_HIGH_M
+    seed = np.asarray(station.layout.arm_ready, float)
+    seed[0] = 0.0  # facing ahead of the base
+    ik = drive.ik.solve(X, seed)
+    return ik.q if ik.ok else None
