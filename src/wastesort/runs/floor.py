@@ -178,7 +178,7 @@ class FloorRun:
             if item >= 0:
                 self.ledger.seen(item)
         for o in self._on_floor(seen):
-            near = [k for k in self.known if np.linalg.norm((k.p_W - o.p_WO)[:2]) < SAME_ITEM_M]
+            near = [k for k in self.known if same_spot(k.p_W, o.p_WO)]
             if near:
                 near[0].p_W, near[0].label = o.p_WO.copy(), o.bin.value
             elif self._times_lost(o.p_WO) < LOST_AT_MOST:
@@ -303,19 +303,18 @@ class FloorRun:
         # Partly hidden or not, the sighting nearest k is k: an item cut by the image's edge
         # was dropped for another in full view, and lost where it lay (seed 9301).
         for n in by_nearness(self._on_floor(seen), k.p_W, max_occluded=1.0):
-            if np.linalg.norm((n.object.p_WO - k.p_W)[:2]) < SAME_ITEM_M:
+            if same_spot(n.object.p_WO, k.p_W):
                 k.p_W = n.object.p_WO.copy()
                 return n
         return None
 
     def _times_lost(self, p_W: np.ndarray) -> int:
-        return sum(n for p, n in self.lost if np.linalg.norm((p - p_W)[:2]) < SAME_ITEM_M)
+        return sum(n for p, n in self.lost if same_spot(p, p_W))
 
     def forget(self, k: Remembered) -> None:
         """k was not seen again where it was: drop it from memory and count the spot."""
         self.known.remove(k)
-        spot = next((s for s in self.lost if np.linalg.norm((s[0] - k.p_W)[:2]) < SAME_ITEM_M),
-                    None)  # fmt: skip
+        spot = next((s for s in self.lost if same_spot(s[0], k.p_W)), None)
         if spot is None:
             self.lost.append([k.p_W.copy(), 1])
         else:
@@ -412,6 +411,11 @@ class FloorRun:
                       "path": np.array(self.nav.path_W).round(3).tolist(),
                       "starts": self.starts}  # fmt: skip
         return result
+
+
+def same_spot(p_W: np.ndarray, q_W: np.ndarray) -> bool:
+    """Whether two places on the floor are one item's, within SAME_ITEM_M of each other."""
+    return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < SAME_ITEM_M)
 
 
 def upright_first(grasps) -> list:
