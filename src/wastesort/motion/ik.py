@@ -43,23 +43,14 @@ def arm_model(
     # The gripper's parts among themselves are no touch of the arm's: the kinematic model
     # leaves the gripper where qpos0 has it, the Panda's fingers shut on each other, where their
     # contact comes and goes with rounding (present at one mount, absent 0.16 m along).
-    model = spec.compile()
-    wrist = model.joint(unit.joints[-1]).bodyid[0]
-    gripper = [b for b in range(model.nbody) if b != wrist and _below(model, b, wrist)]
+    wrist = spec.joint(unit.joints[-1]).parent
+    gripper = [b.name for b in wrist.find_all(mujoco.mjtObj.mjOBJ_BODY)]
     for k, b1 in enumerate(gripper):
         for b2 in gripper[k + 1 :]:
-            spec.add_exclude(bodyname1=model.body(b1).name, bodyname2=model.body(b2).name)
+            spec.add_exclude(bodyname1=b1, bodyname2=b2)
     if carried is not None:
         carried(spec.worldbody)
     return spec.compile(), unit
-
-
-def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
-    while body > 0:
-        if body == ancestor:
-            return True
-        body = model.body_parentid[body]
-    return False
 
 
 def se3_error(X_target: np.ndarray, X: np.ndarray) -> tuple[float, float]:

@@ -103,8 +103,8 @@ def floor_posture(station) -> np.ndarray | None:
     drive = station.drive
     X = np.eye(4)
     X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # the TCP's z down, its closing axis across
-    X[:3, 3] = drive.p_W_base + (FLOOR_POSTURE_AHEAD_M, 0.0, -drive.p_W_base[2])
-    X[2, 3] += FLOOR_POSTURE_HIGH_M
+    x, y, _ = drive.p_W_base
+    X[:3, 3] = (x + FLOOR_POSTURE_AHEAD_M, y, FLOOR_POSTURE_HIGH_M)
     seed = np.asarray(station.layout.arm_ready, float)
     seed[0] = 0.0  # facing ahead of the base
     ik = drive.ik.solve(X, seed)
