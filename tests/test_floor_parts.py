@@ -132,7 +132,7 @@ def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
 def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held():
     from wastesort.bench.throw_grid import hand_over
     from wastesort.motion.trajectory import plan_joint_move
-    from wastesort.runs.floor import _bin_targets_B
+    from wastesort.runs.floor import bin_targets_B
     from wastesort.skills.pick import follow
     from wastesort.skills.place import drop_pose, long_side, place
 
@@ -145,7 +145,7 @@ def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held(
     q_turned = q + np.eye(len(q))[6] * np.pi / 2
     follow(st, plan_joint_move(q, q_turned, drive.limits_for(q, q_turned), 0.5), 0.2)
     assert hand_over(st, 0, 3.0)
-    target = _bin_targets_B(st)["paper"]
+    target = bin_targets_B(st)["paper"]
     _, X = drop_pose(st, target, 0.22, drive.state.q(d))
     assert abs(X[:3, 1] @ long_side(target)) < 1e-6  # the pads close across the long side
     assert place(st, None, target, above_m=0.22, open_s=0.6).held_at_open
@@ -248,3 +248,66 @@ def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floo
         assert out.reached and out.ee_error_m < 0.005
     else:
         assert out.ee_error_m > 0.015
+
+
+def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_mid_height():
+    from wastesort.grasp.candidate import Grasp
+    from wastesort.runs.floor import mid_height_first
+    from wastesort.sense.cloud import Plane
+
+    def hand(z, tilt_deg):
+        a = np.radians(tilt_deg)
+        X = np.eye(4)
+        X[:3, :3] = [[1, 0, 0], [0, -np.cos(a), np.sin(a)], [0, -np.sin(a), -np.cos(a)]]
+        X[2, 3] = z
+        return Grasp(X, 0.05, 1.0, "test")
+
+    floor = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    high_upright, level_tilted, level_upright = hand(0.059, 0), hand(0.033, 10), hand(0.031, 0)
+    ranked = mid_height_first([high_upright, level_tilted, level_upright], floor, 0.0325)
+    assert ranked == [level_upright, level_tilted, high_upright]
+
+
+def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
+    """Of GPD's hands on seed 9301's lying can, the first taken closes level with its middle
+    (upright-first's closed 27 mm above it, where the pads meet the curve at 45°), and the can
+    rides on it from the floor to the bin."""
+    from wastesort.grasp.candidate import GraspConstraints
+    from wastesort.grasp.hand import panda_hand
+    from wastesort.grasp.planners import plan
+    from wastesort.motion.wholebody import WholeBodyController
+    from wastesort.perceive.pipeline import by_nearness
+    from wastesort.runs.eyes import Eyes
+    from wastesort.runs.floor import GRASPS_RANKED, bin_targets_B, mid_height_first
+    from wastesort.skills.place import place
+    from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
+
+    st = _floor(seed=9301)
+    sc, d = st.scene, st.scene.data
+    can = 5
+    assert sc.items[can].kind == "drink_can"
+    p = sc.p_W(can)
+    u = p[:2] / np.linalg.norm(p[:2])
+    for j, v in zip(
+        ("base/x", "base/y", "base/yaw"), (*(p[:2] - 0.95 * u), np.arctan2(u[1], u[0]))
+    ):
+        d.joint(j).qpos[0] = v
+    mujoco.mj_forward(sc.model, d)
+    st.run(0.3)
+    eyes = Eyes(st, "truth", "oracle", None, None, ("head",), "floor")
+    seen = eyes.look()
+    eyes.close()
+    obj = seen.objects[seen.items.index(can)]
+    cloud = next(n for n in by_nearness(seen.objects, p) if n.object is obj).sample_points_W
+    support = eyes.settings.support
+    cons = GraspConstraints(support=support, viewpoint_W=eyes.p_W_eye, max_grasps=GRASPS_RANKED)
+    got = plan("gpd", obj.p_W, panda_hand(), cons, cloud, np.random.default_rng(0))
+    mid = 0.5 * float(np.percentile(support.height(cloud), 98))
+    grasp = mid_height_first(got.grasps, support, mid)[0]
+    assert abs(float(support.height(grasp.X_WG[:3, 3])) - mid) < 0.01
+    ctl = WholeBodyController(sc.model, st.arm, q_posture=floor_posture(st))
+    out = whole_body_pick(st, ctl, grasp, panda_hand())
+    assert out.holds
+    body = int(sc.item_body[can])
+    res = place(st, body, bin_targets_B(st)["metal"], above_m=0.22, open_s=0.6)
+    assert res.placed and res.held_at_open

@@ -73,10 +73,11 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
-# GPD's best hands by score that `upright_first` orders: its best 10 left out the upright hands
+# GPD's best hands by score that `mid_height_first` orders: its best 10 left out the upright hands
 # that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
 # edge coming first.
 GRASPS_RANKED = 100
+TILT_COST_M = 0.001  # a degree of tilt from straight down counts as much as a millimetre
 
 
 PLACEMENTS = ("trash",)  # into the bins on the robot's back
@@ -156,7 +157,7 @@ class FloorRun:
         self.nav = Navigator(st, self.grid, limits, self.r_base)
         self.known: list[Remembered] = []
         self.lost: list[list] = []  # [p_W, times lost there]
-        self.bins_B = _bin_targets_B(st)
+        self.bins_B = bin_targets_B(st)
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "first_tries": 0, "first_try_held": 0,
                       "lost": 0}  # fmt: skip
@@ -254,7 +255,10 @@ class FloorRun:
                                 max_grasps=GRASPS_RANKED)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
-        grasp = _untried(got.grasps, k, target.object.p_WO)
+        mid_m = 0.5 * float(np.percentile(self.eyes.settings.support.height(
+            target.sample_points_W), 98))  # fmt: skip
+        grasp = _untried(mid_height_first(got.grasps, self.eyes.settings.support, mid_m), k,
+                         target.object.p_WO)  # fmt: skip
         if grasp is None:
             k.tries += 1
             self.log.add(d.time, "no_grasp", reason=got.reason or "every grasp found was tried")
@@ -418,30 +422,31 @@ def same_spot(p_W: np.ndarray, q_W: np.ndarray) -> bool:
     return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < SAME_ITEM_M)
 
 
-def upright_first(grasps) -> list:
-    """GPD's grasps, the nearest to straight down first (in 10° steps), then the lowest: the
-    Panda's pads are 1.7 cm deep, and a tilted hand high on an item pinches an edge that the
-    squeeze wedges out (held 12 of 20 against 8 of 20 in GPD's own order, two rooms, base at
-    0.95 m from each item)."""
+def mid_height_first(grasps, support, mid_m: float) -> list:
+    """GPD's grasps, those whose pads close nearest the item's mid-height first (the TCP lies
+    level with the pads' middle), TILT_COST_M a degree of tilt added. Pads closing above the
+    middle of a lying can or cup meet its curve at 40–50°, and the squeeze wedges it out on the
+    way to the bin (seeds 9301, 9302); ordered straight down first, the hand taken for seed
+    9301's can closed 27 mm above its middle (the orders compared: docs/design/floor_run.md)."""
 
-    def key(g):
+    def cost(g):
         tilt = np.degrees(np.arccos(np.clip(-g.X_WG[2, 2], -1.0, 1.0)))
-        return round(float(tilt) / 10.0), float(g.X_WG[2, 3])
+        return abs(float(support.height(g.X_WG[:3, 3])) - mid_m) + TILT_COST_M * float(tilt)
 
-    return sorted(grasps, key=key)
+    return sorted(grasps, key=cost)
 
 
 def _untried(grasps, k: Remembered, p_WO: np.ndarray):
-    """The first grasp, upright first, whose centre, taken relative to the item, is not within
-    RETRY_APART_M of one that held nothing: a retry tries another part of the item."""
-    for g in upright_first(grasps):
+    """The first grasp, in the order given, whose centre, taken relative to the item, is not
+    within RETRY_APART_M of one that held nothing: a retry tries another part of the item."""
+    for g in grasps:
         rel = g.X_WG[:3, 3] - p_WO
         if all(np.linalg.norm(rel - f) > RETRY_APART_M for f in k.failed):
             return g
     return None
 
 
-def _bin_targets_B(st) -> dict[str, BinTarget]:
+def bin_targets_B(st) -> dict[str, BinTarget]:
     """The bins on the robot's back by the label they take, as targets in the base frame B
     (where the arm's IK works): each opening's centre at rim height, from the bins' mounting on
     the base (calibrated geometry), the opening as `bin_target` shrinks it."""
