@@ -64,6 +64,11 @@ def test_the_grid_marks_an_obstacle_ahead_occupied_and_the_floor_before_it_seen(
     before = grid.coverage(free)
     grid.add(_head_frame(st, np.pi))
     assert grid.seen[sx, sy] and grid.coverage(free) > before
+    # Where the hand let go of an item the floor is to be looked at again, and only there.
+    grid.unsee((1.3, 0.0), 0.5)
+    (nx, ny), (ox, oy) = spec.index(np.array([[1.5, 0.2], [1.0, 0.5]]))
+    assert not grid.seen[fx, fy] and not grid.seen[nx, ny] and grid.seen[ox, oy]
+    assert grid.seen[sx, sy] and grid.occupied[bx, by]
 
 
 def test_a_path_keeps_the_base_off_the_inflated_obstacles_and_none_leads_into_a_closed_room():
@@ -250,22 +255,30 @@ def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floo
         assert out.ee_error_m > 0.015
 
 
-def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_mid_height():
+def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_middle():
     from wastesort.grasp.candidate import Grasp
-    from wastesort.runs.floor import mid_height_first
+    from wastesort.runs.floor import middle_first
     from wastesort.sense.cloud import Plane
 
-    def hand(z, tilt_deg):
+    def hand(x, y, z, tilt_deg):
+        """Closing along W's x, tilted about it; the pads' width along the hand's y."""
         a = np.radians(tilt_deg)
         X = np.eye(4)
         X[:3, :3] = [[1, 0, 0], [0, -np.cos(a), np.sin(a)], [0, -np.sin(a), -np.cos(a)]]
-        X[2, 3] = z
+        X[:3, 3] = x, y, z
         return Grasp(X, 0.05, 1.0, "test")
 
+    # A can 65 mm across lying along W's y, centred at (1, 0): its top's points.
+    rng = np.random.default_rng(0)
+    u, a = rng.uniform(-0.06, 0.06, 400), rng.uniform(-1.2, 1.2, 400)
+    cloud = np.c_[1.0 + 0.0325 * np.sin(a), u, 0.0325 + 0.0325 * np.cos(a)]
     floor = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
-    high_upright, level_tilted, level_upright = hand(0.059, 0), hand(0.033, 10), hand(0.031, 0)
-    ranked = mid_height_first([high_upright, level_tilted, level_upright], floor, 0.0325)
-    assert ranked == [level_upright, level_tilted, high_upright]
+    high, level_tilted, level = hand(1, 0, 0.059, 0), hand(1, 0, 0.034, 10), hand(1, 0, 0.031, 0)
+    to_the_side, across_the_pads = hand(1.02, 0, 0.031, 0), hand(1, 0.02, 0.031, 0)
+    ranked = middle_first([high, across_the_pads, level_tilted, level], cloud, floor)
+    assert ranked == [level, level_tilted, across_the_pads, high]
+    # Off the centre along the closing axis the pads still close through it.
+    assert middle_first([across_the_pads, to_the_side], cloud, floor)[0] is to_the_side
 
 
 def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
@@ -278,7 +291,7 @@ def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
     from wastesort.motion.wholebody import WholeBodyController
     from wastesort.perceive.pipeline import by_nearness
     from wastesort.runs.eyes import Eyes
-    from wastesort.runs.floor import GRASPS_RANKED, bin_targets_B, mid_height_first
+    from wastesort.runs.floor import GRASPS_RANKED, bin_targets_B, middle_first
     from wastesort.skills.place import place
     from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
 
@@ -303,7 +316,7 @@ def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
     cons = GraspConstraints(support=support, viewpoint_W=eyes.p_W_eye, max_grasps=GRASPS_RANKED)
     got = plan("gpd", obj.p_W, panda_hand(), cons, cloud, np.random.default_rng(0))
     mid = 0.5 * float(np.percentile(support.height(cloud), 98))
-    grasp = mid_height_first(got.grasps, support, mid)[0]
+    grasp = middle_first(got.grasps, cloud, support)[0]
     assert abs(float(support.height(grasp.X_WG[:3, 3])) - mid) < 0.01
     ctl = WholeBodyController(sc.model, st.arm, q_posture=floor_posture(st))
     out = whole_body_pick(st, ctl, grasp, panda_hand())

@@ -50,7 +50,44 @@ def arm_model(
             spec.add_exclude(bodyname1=b1, bodyname2=b2)
     if carried is not None:
         carried(spec.worldbody)
+    # What the gripper holds, as a box in the TCP's frame that `ArmIK.hold` sizes and switches
+    # on. MuJoCo bounds each body's collidable geoms once, at compile time, for its first
+    # collision pass: the box is compiled at its largest and collidable, in a bit of its own that
+    # no other geom's affinity takes (off) until `hold` gives it the others' bit.
+    tcp = spec.site(unit.tcp_site)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(tcp.quat, float))
+    pos = np.asarray(tcp.pos, float) + R.reshape(3, 3) @ [0.0, 0.0, HELD_MOST_M[2]]
+    tcp.parent.add_geom(name=HELD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=HELD_MOST_M,
+                        pos=pos, quat=tcp.quat, contype=HELD_OFF_BIT, conaffinity=0,
+                        mass=0.0)  # fmt: skip
     return spec.compile(), unit
+
+
+HELD_GEOM = "held_item"
+HELD_OFF_BIT = 2  # every other geom has MuJoCo's default contype and conaffinity, 1
+# The largest held box checked: half-extents in T, the box reaching from the TCP to twice the
+# last along the approach (a 0.3 m bottle held by its cap hangs 0.29 m below the TCP).
+HELD_MOST_M = (0.15, 0.15, 0.2)
+
+
+@dataclass(frozen=True)
+class HeldBox:
+    """What the gripper holds, as a box in the TCP's frame T: its centre and half-extents."""
+
+    centre_T: np.ndarray
+    half_T: np.ndarray
+
+    @classmethod
+    def around(cls, p_T: np.ndarray, margin_m: float = 0.0) -> HeldBox:
+        """The box round points in T, symmetric about T's z axis (a grasp and its flip about
+        the approach hold the same box), widened by `margin_m`."""
+        p_T = np.asarray(p_T, float).reshape(-1, 3)
+        lo, hi = p_T.min(0), p_T.max(0)
+        half_xy = np.maximum(np.abs(lo[:2]), np.abs(hi[:2]))
+        centre = np.array([0.0, 0.0, (lo[2] + hi[2]) / 2])
+        half = np.r_[half_xy, (hi[2] - lo[2]) / 2] + margin_m
+        return cls(centre, half)
 
 
 def se3_error(X_target: np.ndarray, X: np.ndarray) -> tuple[float, float]:
@@ -82,6 +119,28 @@ class ArmIK:
         qfull = self.model.qpos0.copy()
         qfull[self.qadr] = q
         self.configuration.update(qfull)
+
+    def hold(self, box: HeldBox | None) -> None:
+        """Check the arm's moves with `box` held in the gripper (None: nothing held): a held can
+        hanging below the fingers struck a bin on the robot's back that the hand cleared, and was
+        knocked out (seed 9307)."""
+        m, g = self.model, self.model.geom(HELD_GEOM).id
+        if box is None:
+            m.geom_contype[g], m.geom_conaffinity[g] = HELD_OFF_BIT, 0
+            return
+        # Within the compiled box, which bounds what the collision pass looks at.
+        most = np.asarray(HELD_MOST_M)
+        lo = np.maximum(box.centre_T - box.half_T, [-most[0], -most[1], 0.0])
+        hi = np.minimum(box.centre_T + box.half_T, [most[0], most[1], 2 * most[2]])
+        centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-4)
+        site = m.site(self.unit.tcp_site)
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, site.quat)
+        m.geom_pos[g] = site.pos + R.reshape(3, 3) @ centre
+        m.geom_size[g] = half
+        m.geom_rbound[g] = float(np.linalg.norm(half))
+        m.geom_aabb[g] = np.r_[0.0, 0.0, 0.0, half]
+        m.geom_contype[g] = m.geom_conaffinity[g] = 1
 
     def touches_itself(self, q: np.ndarray) -> bool:
         """Whether the arm at joint angles q touches its own links, its gripper or the fixed

@@ -24,10 +24,11 @@ import numpy as np
 
 from wastesort import stations
 from wastesort.errors import ConfigError
-from wastesort.grasp.candidate import GraspConstraints
+from wastesort.grasp.candidate import GraspConstraints, footprint
 from wastesort.grasp.hand import panda_hand
 from wastesort.grasp.planners import plan
 from wastesort.motion.base_path import BaseLimits
+from wastesort.motion.ik import HeldBox
 from wastesort.motion.wholebody import WholeBodyController
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
@@ -72,8 +73,14 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # The TCP this high over a bin's rim as it opens: the Panda hand, 0.2 m across, met the rim of a
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
+HANG_CLEAR_M = 0.05  # … or what the hand holds clears the rim by this
+HELD_MARGIN_M = 0.01  # the held item's box, from its cloud, this much wider a side
+# An item the hand let go of on its way to the bins lies about the base, where the head camera,
+# looking ahead from 0.6 m, does not see: that floor is taken as unseen again, so that exploring
+# comes back to look at it (the chassis touched such a bottle again and again, seeds 9303, 9315).
+DROPPED_WITHIN_M = 1.0
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
-# GPD's best hands by score that `mid_height_first` orders: its best 10 left out the upright hands
+# GPD's best hands by score that `middle_first` orders: its best 10 left out the upright hands
 # that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
 # edge coming first.
 GRASPS_RANKED = 100
@@ -255,10 +262,8 @@ class FloorRun:
                                 max_grasps=GRASPS_RANKED)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
-        mid_m = 0.5 * float(np.percentile(self.eyes.settings.support.height(
-            target.sample_points_W), 98))  # fmt: skip
-        grasp = _untried(mid_height_first(got.grasps, self.eyes.settings.support, mid_m), k,
-                         target.object.p_WO)  # fmt: skip
+        ranked = middle_first(got.grasps, target.sample_points_W, self.eyes.settings.support)
+        grasp = _untried(ranked, k, target.object.p_WO)
         if grasp is None:
             k.tries += 1
             self.log.add(d.time, "no_grasp", reason=got.reason or "every grasp found was tried")
@@ -296,7 +301,8 @@ class FloorRun:
             return
         self.stats["grasps_succeeded"] += 1
         self.stats["first_try_held"] += first
-        self.trash(k, lot)
+        self.trash(k, lot, held_box(self.hand.X_WT(grasp.X_WG), target.sample_points_W,
+                                    self.eyes.settings.support))  # fmt: skip
 
     def _on_floor(self, seen) -> list:
         """The objects of a look that can be items on the floor, by their centre's height."""
@@ -342,10 +348,17 @@ class FloorRun:
             k.given_up = f"{k.tries + MAX_TRIES * k.rounds} grasps failed"
             self.log.add(self.d.time, "skip", reason=k.given_up)
 
-    def trash(self, k: Remembered, lot) -> None:
+    def trash(self, k: Remembered, lot, held: HeldBox) -> None:
+        """Into the bin of k's label, opening high enough over the rim that what hangs below the
+        hand clears it (else at DROP_ABOVE_M, where that is out of reach)."""
         d = self.d
         self.log.add(d.time, "garbage_trash", lot=lot_number(lot), bin=k.label)
-        res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6)
+        hangs_m = float(held.centre_T[2] + held.half_T[2])
+        above = max(DROP_ABOVE_M, hangs_m + HANG_CLEAR_M)
+        res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6, held=held)
+        if not res.placed and above > DROP_ABOVE_M:
+            res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6,
+                        held=held)  # fmt: skip
         if res.placed and res.held_at_open:
             self.stats["released"] += 1
             k.given_up = "picked"
@@ -357,6 +370,7 @@ class FloorRun:
             if lot is not None:
                 self.ledger.dropped(lot)
             self.log.add(d.time, "dropped", lot=lot_number(lot), reason=res.reason or "slipped")
+            self.grid.unsee(self.st.base_pose()[:2], DROPPED_WITHIN_M)
         self.to_ready()
 
     def to_ready(self) -> None:
@@ -417,21 +431,37 @@ class FloorRun:
         return result
 
 
+def held_box(X_WT: np.ndarray, cloud_W: np.ndarray, support) -> HeldBox:
+    """The item a top grasp holds, as a box in the TCP's frame at the grasp: round its cloud
+    and the cloud's shadow on the floor it stood on (the camera sees its top, not its bottom),
+    HELD_MARGIN_M wider."""
+    shadow = cloud_W - support.height(cloud_W)[:, None] * support.n
+    p = np.vstack([cloud_W, shadow])
+    return HeldBox.around((p - X_WT[:3, 3]) @ X_WT[:3, :3], HELD_MARGIN_M)
+
+
 def same_spot(p_W: np.ndarray, q_W: np.ndarray) -> bool:
     """Whether two places on the floor are one item's, within SAME_ITEM_M of each other."""
     return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < SAME_ITEM_M)
 
 
-def mid_height_first(grasps, support, mid_m: float) -> list:
-    """GPD's grasps, those whose pads close nearest the item's mid-height first (the TCP lies
-    level with the pads' middle), TILT_COST_M a degree of tilt added. Pads closing above the
-    middle of a lying can or cup meet its curve at 40–50°, and the squeeze wedges it out on the
-    way to the bin (seeds 9301, 9302); ordered straight down first, the hand taken for seed
-    9301's can closed 27 mm above its middle (the orders compared: docs/design/floor_run.md)."""
+def middle_first(grasps, cloud_W: np.ndarray, support) -> list:
+    """GPD's grasps, those whose pads close nearest the item's middle first: level with its
+    mid-height (half its top's height over the floor; the TCP lies level with the pads'
+    middle) and, along the pads' width, through its footprint's centre; TILT_COST_M a degree of
+    tilt added. Pads closing above the middle of a lying can or cup meet its curve at 40–50°,
+    and pads closing on a standing can 13 mm to the side of its axis meet it 22° off the closing
+    line: either way the squeeze wedges it out on the way to the bin (seeds 9301, 9302, 9304).
+    The orders compared: docs/design/floor_run.md."""
+    mid_m = 0.5 * float(np.percentile(support.height(cloud_W), 98))
+    centre, _ = footprint(cloud_W, support)
+    basis = support.basis()
 
     def cost(g):
         tilt = np.degrees(np.arccos(np.clip(-g.X_WG[2, 2], -1.0, 1.0)))
-        return abs(float(support.height(g.X_WG[:3, 3])) - mid_m) + TILT_COST_M * float(tilt)
+        p = g.X_WG[:3, 3]
+        across = abs(float((centre - (p @ basis)[:2]) @ (g.X_WG[:3, 1] @ basis)[:2]))
+        return abs(float(support.height(p)) - mid_m) + across + TILT_COST_M * float(tilt)
 
     return sorted(grasps, key=cost)
 

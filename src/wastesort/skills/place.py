@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wastesort.motion.ik import HeldBox
 from wastesort.motion.trajectory import PlanResult, plan_joint_move
 from wastesort.stations.stage import run_for, start_state
 from wastesort.toss.release import BinTarget
@@ -92,32 +93,55 @@ def place(
     above_m: float = 0.12,
     open_s: float = 0.25,
     speed_fraction: float = SPEED_FRACTION,
+    held: HeldBox | None = None,
 ) -> PlaceOutcome:
     """Move the held item over `target`, open, and wait `open_s` for the pads to let go. From a
     moving arm (a lift handed on to a throw that found no plan) the move takes over its plan.
     `body` (the simulator's, for the books) says whether the pads still held it at the open;
-    None where the books cannot name it, and the gripper's reading says instead."""
+    None where the books cannot name it, and the gripper's reading says instead. `held`, the
+    item's box in the TCP's frame where the robot knows it, is kept off the parts the arm
+    carries on the way."""
     drive, d = station.drive, station.scene.data
     q0, qd0, qdd0 = start_state(drive, d)
     pose = drop_pose(station, target, above_m, q0)
     if pose is None:
         return PlaceOutcome(False, "no reachable drop point over the bin")
-    moves = joint_moves(drive, [q0, pose[0]], qd0, qdd0, speed_fraction)
+    # The straight way would press the wrist into the gripper, and the servo would push on at
+    # its torque limit (seed 7005): go round by the ready pose facing the bin; a held item
+    # hanging below the hand met a bin's wall the hand cleared (seed 9307): rise first.
+    vias = [[], *filter(None, (_risen(drive, q0, r) for r in CLEAR_RISES_M)),
+            [ready_facing(station, target.p_W)]]  # fmt: skip
+    drive.ik.hold(held)
+    try:
+        moves = clear_way(drive, [[q0, *via, pose[0]] for via in vias], qd0, qdd0,
+                          speed_fraction)  # fmt: skip
+    finally:
+        drive.ik.hold(None)
     if isinstance(moves, PlanResult):
         return PlaceOutcome(False, moves.reason)
-    if any(drive.ik.first_self_touch(m.trajectory) is not None for m in moves):
-        # The straight way would press the wrist into the gripper, and the servo would push on
-        # at its torque limit (seed 7005): go round by the ready pose facing the bin.
-        q_via = ready_facing(station, target.p_W)
-        detour = joint_moves(drive, [q0, q_via, pose[0]], qd0, qdd0, speed_fraction)
-        moves = moves if isinstance(detour, PlanResult) else detour
     for m in moves[:-1]:
         follow(station, m, settle_s=0.0)
     follow(station, moves[-1], settle_s=0.05)
-    held = drive.gripper.holds(d) if body is None else touches_pads(drive.gripper, d, body)
+    held_now = drive.gripper.holds(d) if body is None else touches_pads(drive.gripper, d, body)
     drive.gripper.open(d)
     run_for(station, open_s)
-    return PlaceOutcome(True, "", held)
+    return PlaceOutcome(True, "", held_now)
+
+
+def clear_way(drive, ways, qd0=None, qdd0=None, speed_fraction: float = SPEED_FRACTION):
+    """Of the joint-space `ways` (each a list of joint points, the first where the arm stands),
+    the moves of the first one planned that touches neither the arm nor what it carries; the
+    first one planned if all touch; or the first failed plan if none could be planned."""
+    first = failed = None
+    for way in ways:
+        moves = joint_moves(drive, way, qd0, qdd0, speed_fraction)
+        if isinstance(moves, PlanResult):
+            failed = failed or moves
+            continue
+        if all(drive.ik.first_self_touch(m.trajectory) is None for m in moves):
+            return moves
+        first = first or moves
+    return first or failed
 
 
 def joint_moves(
@@ -148,22 +172,13 @@ def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
     drive, d = station.drive, station.scene.data
     q0 = start_state(drive, d)[0]
     q_ready = np.asarray(station.layout.arm_ready, float)
-    chosen = None
-    for rise in (0.0, *CLEAR_RISES_M):
-        via = _risen(drive, q0, rise)
-        way = None if via is None else joint_moves(drive, [q0, *via, q_ready],
-                                                   speed_fraction=speed_fraction)  # fmt: skip
-        if way is None or isinstance(way, PlanResult):
-            continue
-        chosen = chosen or way
-        if all(drive.ik.first_self_touch(m.trajectory) is None for m in way):
-            chosen = way
-            break
-    if chosen is None:
+    vias = [[], *filter(None, (_risen(drive, q0, r) for r in CLEAR_RISES_M))]
+    moves = clear_way(drive, [[q0, *via, q_ready] for via in vias], speed_fraction=speed_fraction)
+    if isinstance(moves, PlanResult):
         return False
-    for m in chosen[:-1]:
+    for m in moves[:-1]:
         follow(station, m, settle_s=0.0)
-    follow(station, chosen[-1], settle_s=0.1)
+    follow(station, moves[-1], settle_s=0.1)
     return True
 
 
