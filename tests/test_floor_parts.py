@@ -64,11 +64,6 @@ def test_the_grid_marks_an_obstacle_ahead_occupied_and_the_floor_before_it_seen(
     before = grid.coverage(free)
     grid.add(_head_frame(st, np.pi))
     assert grid.seen[sx, sy] and grid.coverage(free) > before
-    # Where the hand let go of an item the floor is to be looked at again, and only there.
-    grid.unsee((1.3, 0.0), 0.5)
-    (nx, ny), (ox, oy) = spec.index(np.array([[1.5, 0.2], [1.0, 0.5]]))
-    assert not grid.seen[fx, fy] and not grid.seen[nx, ny] and grid.seen[ox, oy]
-    assert grid.seen[sx, sy] and grid.occupied[bx, by]
 
 
 def test_a_path_keeps_the_base_off_the_inflated_obstacles_and_none_leads_into_a_closed_room():
@@ -97,20 +92,14 @@ def test_the_base_velocity_law_keeps_its_limits_and_turns_before_it_drives():
     assert np.hypot(*behind[:2]) == 0.0 and abs(behind[2]) == pytest.approx(1.0)
 
 
-def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
-    from wastesort.grasp.candidate import GraspConstraints
-    from wastesort.grasp.hand import panda_hand
-    from wastesort.grasp.planners import plan
-    from wastesort.motion.wholebody import WholeBodyController
+def _seen_from_a_standoff(st, item: int):
+    """(fused object, its cloud, the eyes) of `item` seen by the head camera, truth masks, the
+    base set 0.95 m from it facing it."""
     from wastesort.perceive.pipeline import by_nearness
     from wastesort.runs.eyes import Eyes
-    from wastesort.skills.whole_body_pick import whole_body_pick
 
-    st = _floor(seed=4)
     sc, d = st.scene, st.scene.data
-    cup = 2
-    assert sc.items[cup].kind == "plastic_cup"
-    p = sc.p_W(cup)
+    p = sc.p_W(item)
     u = p[:2] / np.linalg.norm(p[:2])
     for j, v in zip(
         ("base/x", "base/y", "base/yaw"), (*(p[:2] - 0.95 * u), np.arctan2(u[1], u[0]))
@@ -121,10 +110,25 @@ def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
     eyes = Eyes(st, "truth", "oracle", None, None, ("head",), "floor")
     seen = eyes.look()
     eyes.close()
-    obj = seen.objects[seen.items.index(cup)]
+    obj = seen.objects[seen.items.index(item)]
     near = next(n for n in by_nearness(seen.objects, p) if n.object is obj)
+    return obj, near.sample_points_W, eyes
+
+
+def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
+    from wastesort.grasp.candidate import GraspConstraints
+    from wastesort.grasp.hand import panda_hand
+    from wastesort.grasp.planners import plan
+    from wastesort.motion.wholebody import WholeBodyController
+    from wastesort.skills.whole_body_pick import whole_body_pick
+
+    st = _floor(seed=4)
+    sc, d = st.scene, st.scene.data
+    cup = 2
+    assert sc.items[cup].kind == "plastic_cup"
+    obj, cloud, eyes = _seen_from_a_standoff(st, cup)
     cons = GraspConstraints(support=eyes.settings.support, viewpoint_W=eyes.p_W_eye)
-    got = plan("gpd", obj.p_W, panda_hand(), cons, near.sample_points_W, np.random.default_rng(0))
+    got = plan("gpd", obj.p_W, panda_hand(), cons, cloud, np.random.default_rng(0))
     ctl = WholeBodyController(sc.model, st.arm)
     out = whole_body_pick(st, ctl, got.best, panda_hand(), force_n=3.0, close_s=1.5)
     # A tilted grasp on the rim: the pads meet the cup a little short of the grasp pose.
@@ -255,68 +259,52 @@ def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floo
         assert out.ee_error_m > 0.015
 
 
-def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_middle():
+def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_mid_height():
     from wastesort.grasp.candidate import Grasp
-    from wastesort.runs.floor import middle_first
+    from wastesort.runs.floor import mid_height_first
     from wastesort.sense.cloud import Plane
 
-    def hand(x, y, z, tilt_deg):
-        """Closing along W's x, tilted about it; the pads' width along the hand's y."""
+    def hand(z, tilt_deg):
         a = np.radians(tilt_deg)
         X = np.eye(4)
         X[:3, :3] = [[1, 0, 0], [0, -np.cos(a), np.sin(a)], [0, -np.sin(a), -np.cos(a)]]
-        X[:3, 3] = x, y, z
+        X[:3, 3] = 1.0, 0.0, z
         return Grasp(X, 0.05, 1.0, "test")
 
-    # A can 65 mm across lying along W's y, centred at (1, 0): its top's points.
-    rng = np.random.default_rng(0)
-    u, a = rng.uniform(-0.06, 0.06, 400), rng.uniform(-1.2, 1.2, 400)
-    cloud = np.c_[1.0 + 0.0325 * np.sin(a), u, 0.0325 + 0.0325 * np.cos(a)]
+    # The top of a can 65 mm across lying along W's y: its middle is 32.5 mm up.
+    a = np.linspace(-1.2, 1.2, 50)
+    cloud = np.c_[1.0 + 0.0325 * np.sin(a), np.zeros(50), 0.0325 + 0.0325 * np.cos(a)]
     floor = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
-    high, level_tilted, level = hand(1, 0, 0.059, 0), hand(1, 0, 0.034, 10), hand(1, 0, 0.031, 0)
-    to_the_side, across_the_pads = hand(1.02, 0, 0.031, 0), hand(1, 0.02, 0.031, 0)
-    ranked = middle_first([high, across_the_pads, level_tilted, level], cloud, floor)
-    assert ranked == [level, level_tilted, across_the_pads, high]
-    # Off the centre along the closing axis the pads still close through it.
-    assert middle_first([across_the_pads, to_the_side], cloud, floor)[0] is to_the_side
+    high, level_tilted, level = hand(0.059, 0), hand(0.034, 10), hand(0.031, 0)
+    assert mid_height_first([high, level_tilted, level], cloud, floor) == [
+        level,
+        level_tilted,
+        high,
+    ]
 
 
 def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
     """Of GPD's hands on seed 9301's lying can, the first taken closes level with its middle
-    (upright-first's closed 27 mm above it, where the pads meet the curve at 45°), and the can
-    rides on it from the floor to the bin."""
+    (straight down first, the hand taken closed 27 mm above it, where the pads meet the curve at
+    45°), and the can rides on it from the floor to the bin."""
     from wastesort.grasp.candidate import GraspConstraints
     from wastesort.grasp.hand import panda_hand
     from wastesort.grasp.planners import plan
     from wastesort.motion.wholebody import WholeBodyController
-    from wastesort.perceive.pipeline import by_nearness
-    from wastesort.runs.eyes import Eyes
-    from wastesort.runs.floor import GRASPS_RANKED, bin_targets_B, middle_first
+    from wastesort.runs.floor import GRASPS_RANKED, bin_targets_B, mid_height_first
     from wastesort.skills.place import place
     from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
 
     st = _floor(seed=9301)
-    sc, d = st.scene, st.scene.data
+    sc = st.scene
     can = 5
     assert sc.items[can].kind == "drink_can"
-    p = sc.p_W(can)
-    u = p[:2] / np.linalg.norm(p[:2])
-    for j, v in zip(
-        ("base/x", "base/y", "base/yaw"), (*(p[:2] - 0.95 * u), np.arctan2(u[1], u[0]))
-    ):
-        d.joint(j).qpos[0] = v
-    mujoco.mj_forward(sc.model, d)
-    st.run(0.3)
-    eyes = Eyes(st, "truth", "oracle", None, None, ("head",), "floor")
-    seen = eyes.look()
-    eyes.close()
-    obj = seen.objects[seen.items.index(can)]
-    cloud = next(n for n in by_nearness(seen.objects, p) if n.object is obj).sample_points_W
+    obj, cloud, eyes = _seen_from_a_standoff(st, can)
     support = eyes.settings.support
     cons = GraspConstraints(support=support, viewpoint_W=eyes.p_W_eye, max_grasps=GRASPS_RANKED)
     got = plan("gpd", obj.p_W, panda_hand(), cons, cloud, np.random.default_rng(0))
     mid = 0.5 * float(np.percentile(support.height(cloud), 98))
-    grasp = middle_first(got.grasps, cloud, support)[0]
+    grasp = mid_height_first(got.grasps, cloud, support)[0]
     assert abs(float(support.height(grasp.X_WG[:3, 3])) - mid) < 0.01
     ctl = WholeBodyController(sc.model, st.arm, q_posture=floor_posture(st))
     out = whole_body_pick(st, ctl, grasp, panda_hand())
@@ -324,3 +312,20 @@ def test_a_lying_can_grasped_level_with_its_middle_is_still_held_over_the_bin():
     body = int(sc.item_body[can])
     res = place(st, body, bin_targets_B(st)["metal"], above_m=0.22, open_s=0.6)
     assert res.placed and res.held_at_open
+
+
+def test_the_held_box_reaches_from_the_seen_top_down_to_the_floor_the_item_stood_on():
+    from wastesort.runs.floor import HELD_MARGIN_M, held_box
+    from wastesort.sense.cloud import Plane
+
+    # The top of a standing can 0.12 m tall, 66 mm across, as the head camera sees it.
+    a = np.linspace(0, 2 * np.pi, 50)
+    top = np.c_[1.0 + 0.033 * np.cos(a), 0.2 + 0.033 * np.sin(a), np.full(50, 0.12)]
+    X_WT = np.eye(4)
+    X_WT[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool down
+    X_WT[:3, 3] = (1.0, 0.2, 0.1)  # the pads 2 cm below its rim
+    box = held_box(X_WT, top, Plane(np.array([0.0, 0.0, 1.0]), 0.0))
+    lo, hi = box.centre_T - box.half_T, box.centre_T + box.half_T
+    assert np.isclose(hi[2], 0.1 + HELD_MARGIN_M)  # down to the floor, 0.1 m below the TCP
+    assert np.isclose(lo[2], -0.02 - HELD_MARGIN_M)  # up to its rim
+    assert np.allclose(box.half_T[:2], 0.033 + HELD_MARGIN_M, atol=1e-3)

@@ -1,9 +1,10 @@
 """IK with mink on the real Menagerie arms."""
 
+import mujoco
 import numpy as np
 import pytest
 
-from wastesort.motion.ik import ArmIK, arm_model, se3_error
+from wastesort.motion.ik import ArmIK, HeldBox, arm_model, se3_error
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.world.robots import attach_iiwa_robotiq, attach_panda, attach_ur5e_robotiq
 
@@ -65,3 +66,29 @@ def test_a_path_that_folds_the_ur5e_onto_itself_is_found_where_it_first_touches(
     assert ik.touches_itself(fold.trajectory.at(t_touch)[0])
     assert not ik.touches_itself(fold.trajectory.at(t_touch - 0.02)[0])
     assert ik.first_self_touch(turn.trajectory) is None
+
+
+def _with_a_post(spec):
+    """A fixed post 0.1 m across, its top 0.45 m up, 0.5 m out along the mount's x."""
+    body = spec.add_body(name="post", pos=[0.5, 0.0, 0.2])
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.05, 0.25])
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_a_held_box_hanging_below_the_hand_touches_what_the_hand_clears(name):
+    attach, q_ready = ARMS[name]
+    ik = ArmIK(*arm_model(attach, (0.0, 0.0, 0.0), carried=_with_a_post))
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool down
+    X[:3, 3] = (0.5, 0.0, 0.6)  # the TCP 0.15 m over the post's top
+    r = ik.solve(X, np.array(q_ready))
+    assert r.ok
+    assert not ik.touches_itself(r.q)
+    hanging = HeldBox.around(np.array([[0.03, 0.03, 0.0], [-0.03, -0.03, 0.2]]))
+    assert np.allclose(hanging.half_T, [0.03, 0.03, 0.1]) and np.isclose(hanging.centre_T[2], 0.1)
+    ik.hold(hanging)
+    assert ik.touches_itself(r.q)  # 0.2 m below the TCP, 0.05 m into the post
+    ik.hold(HeldBox.around(np.array([[0.03, 0.03, 0.0], [-0.03, -0.03, 0.1]])))
+    assert not ik.touches_itself(r.q)  # 0.05 m above it
+    ik.hold(None)
+    assert not ik.touches_itself(r.q)

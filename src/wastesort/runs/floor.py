@@ -24,7 +24,7 @@ import numpy as np
 
 from wastesort import stations
 from wastesort.errors import ConfigError
-from wastesort.grasp.candidate import GraspConstraints, footprint
+from wastesort.grasp.candidate import GraspConstraints
 from wastesort.grasp.hand import panda_hand
 from wastesort.grasp.planners import plan
 from wastesort.motion.base_path import BaseLimits
@@ -75,12 +75,8 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 DROP_ABOVE_M = 0.22
 HANG_CLEAR_M = 0.05  # … or what the hand holds clears the rim by this
 HELD_MARGIN_M = 0.01  # the held item's box, from its cloud, this much wider a side
-# An item the hand let go of on its way to the bins lies about the base, where the head camera,
-# looking ahead from 0.6 m, does not see: that floor is taken as unseen again, so that exploring
-# comes back to look at it (the chassis touched such a bottle again and again, seeds 9303, 9315).
-DROPPED_WITHIN_M = 1.0
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
-# GPD's best hands by score that `middle_first` orders: its best 10 left out the upright hands
+# GPD's best hands by score that `mid_height_first` orders: its best 10 left out the upright hands
 # that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
 # edge coming first.
 GRASPS_RANKED = 100
@@ -262,7 +258,7 @@ class FloorRun:
                                 max_grasps=GRASPS_RANKED)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
-        ranked = middle_first(got.grasps, target.sample_points_W, self.eyes.settings.support)
+        ranked = mid_height_first(got.grasps, target.sample_points_W, self.eyes.settings.support)
         grasp = _untried(ranked, k, target.object.p_WO)
         if grasp is None:
             k.tries += 1
@@ -370,7 +366,6 @@ class FloorRun:
             if lot is not None:
                 self.ledger.dropped(lot)
             self.log.add(d.time, "dropped", lot=lot_number(lot), reason=res.reason or "slipped")
-            self.grid.unsee(self.st.base_pose()[:2], DROPPED_WITHIN_M)
         self.to_ready()
 
     def to_ready(self) -> None:
@@ -445,23 +440,17 @@ def same_spot(p_W: np.ndarray, q_W: np.ndarray) -> bool:
     return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < SAME_ITEM_M)
 
 
-def middle_first(grasps, cloud_W: np.ndarray, support) -> list:
-    """GPD's grasps, those whose pads close nearest the item's middle first: level with its
-    mid-height (half its top's height over the floor; the TCP lies level with the pads'
-    middle) and, along the pads' width, through its footprint's centre; TILT_COST_M a degree of
+def mid_height_first(grasps, cloud_W: np.ndarray, support) -> list:
+    """GPD's grasps, those whose pads close nearest the item's mid-height first (half its top's
+    height over the floor; the TCP lies level with the pads' middle), TILT_COST_M a degree of
     tilt added. Pads closing above the middle of a lying can or cup meet its curve at 40–50°,
-    and pads closing on a standing can 13 mm to the side of its axis meet it 22° off the closing
-    line: either way the squeeze wedges it out on the way to the bin (seeds 9301, 9302, 9304).
-    The orders compared: docs/design/floor_run.md."""
+    and the squeeze wedges it out on the way to the bin (seeds 9301, 9302). The orders
+    compared: docs/design/floor_run.md."""
     mid_m = 0.5 * float(np.percentile(support.height(cloud_W), 98))
-    centre, _ = footprint(cloud_W, support)
-    basis = support.basis()
 
     def cost(g):
         tilt = np.degrees(np.arccos(np.clip(-g.X_WG[2, 2], -1.0, 1.0)))
-        p = g.X_WG[:3, 3]
-        across = abs(float((centre - (p @ basis)[:2]) @ (g.X_WG[:3, 1] @ basis)[:2]))
-        return abs(float(support.height(p)) - mid_m) + across + TILT_COST_M * float(tilt)
+        return abs(float(support.height(g.X_WG[:3, 3])) - mid_m) + TILT_COST_M * float(tilt)
 
     return sorted(grasps, key=cost)
 

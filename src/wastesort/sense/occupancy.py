@@ -67,14 +67,6 @@ class OccupancyGrid:
         self.occupied[ix[tall], iy[tall]] = True
         return int(self.seen.sum()) - before
 
-    def unsee(self, p_xy, radius_m: float) -> None:
-        """Take the floor within `radius_m` of `p_xy` as not seen any more (something may have
-        come to lie there since), so that exploring looks at it again."""
-        spec = self.spec
-        gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
-        near = np.linalg.norm(spec.centre(gx, gy) - np.asarray(p_xy, float)[:2], axis=-1)
-        self.seen[near < radius_m] = False
-
     def coverage(self, free: np.ndarray) -> float:
         """The share of the cells `free` (the floor truly free, for the books) seen."""
         n = int(free.sum())
