@@ -8,6 +8,7 @@ centre, that IK reaches.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,11 +110,10 @@ def place(
     # The straight way would press the wrist into the gripper, and the servo would push on at
     # its torque limit (seed 7005): go round by the ready pose facing the bin; a held item
     # hanging below the hand met a bin's wall the hand cleared (seed 9307): rise first.
-    vias = [[], *filter(None, (_risen(drive, q0, r) for r in CLEAR_RISES_M)),
-            [ready_facing(station, target.p_W)]]  # fmt: skip
+    vias = itertools.chain([[]], _rises(drive, q0), [[ready_facing(station, target.p_W)]])
     drive.ik.hold(held)
     try:
-        moves = clear_way(drive, [[q0, *via, pose[0]] for via in vias], qd0, qdd0,
+        moves = clear_way(drive, ([q0, *via, pose[0]] for via in vias), qd0, qdd0,
                           speed_fraction)  # fmt: skip
     finally:
         drive.ik.hold(None)
@@ -172,8 +172,8 @@ def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
     drive, d = station.drive, station.scene.data
     q0 = start_state(drive, d)[0]
     q_ready = np.asarray(station.layout.arm_ready, float)
-    vias = [[], *filter(None, (_risen(drive, q0, r) for r in CLEAR_RISES_M))]
-    moves = clear_way(drive, [[q0, *via, q_ready] for via in vias], speed_fraction=speed_fraction)
+    vias = itertools.chain([[]], _rises(drive, q0))
+    moves = clear_way(drive, ([q0, *via, q_ready] for via in vias), speed_fraction=speed_fraction)
     if isinstance(moves, PlanResult):
         return False
     for m in moves[:-1]:
@@ -182,12 +182,12 @@ def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
     return True
 
 
-def _risen(drive, q0: np.ndarray, rise_m: float) -> list[np.ndarray] | None:
-    """[] for no rise; else [joints] with the TCP `rise_m` straight above where q0 has it, or
-    None where IK finds none."""
-    if rise_m <= 0.0:
-        return []
-    X = drive.ik.fk(q0)
-    X[2, 3] += rise_m
-    ik = drive.ik.solve(X, q0)
-    return [ik.q] if ik.ok else None
+def _rises(drive, q0: np.ndarray):
+    """For each of CLEAR_RISES_M in turn, as it is asked for: [joints] with the TCP that far
+    straight above where q0 has it; rises IK finds no joints for are left out."""
+    for rise_m in CLEAR_RISES_M:
+        X = drive.ik.fk(q0)
+        X[2, 3] += rise_m
+        ik = drive.ik.solve(X, q0)
+        if ik.ok:
+            yield [ik.q]
