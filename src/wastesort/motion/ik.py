@@ -55,13 +55,18 @@ def arm_model(
     # collision pass: the box is compiled at its largest and collidable, in a bit of its own that
     # no other geom's affinity takes (off) until `hold` gives it the others' bit.
     tcp = spec.site(unit.tcp_site)
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(tcp.quat, float))
-    pos = np.asarray(tcp.pos, float) + R.reshape(3, 3) @ [0.0, 0.0, HELD_MOST_M[2]]
+    pos = in_site_body(tcp.pos, tcp.quat, [0.0, 0.0, HELD_MOST_M[2]])
     tcp.parent.add_geom(name=HELD_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=HELD_MOST_M,
                         pos=pos, quat=tcp.quat, contype=HELD_OFF_BIT, conaffinity=0,
                         mass=0.0)  # fmt: skip
     return spec.compile(), unit
+
+
+def in_site_body(site_pos, site_quat, p_S) -> np.ndarray:
+    """Point p_S, given in a site's frame, in the frame of the body the site is on."""
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(site_quat, float))
+    return np.asarray(site_pos, float) + R.reshape(3, 3) @ np.asarray(p_S, float)
 
 
 HELD_GEOM = "held_item"
@@ -134,9 +139,7 @@ class ArmIK:
         hi = np.minimum(box.centre_T + box.half_T, [most[0], most[1], 2 * most[2]])
         centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-4)
         site = m.site(self.unit.tcp_site)
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, site.quat)
-        m.geom_pos[g] = site.pos + R.reshape(3, 3) @ centre
+        m.geom_pos[g] = in_site_body(site.pos, site.quat, centre)
         m.geom_size[g] = half
         m.geom_rbound[g] = float(np.linalg.norm(half))
         m.geom_aabb[g] = np.r_[0.0, 0.0, 0.0, half]
