@@ -129,3 +129,55 @@ def test_tried_out_items_get_another_round_and_phantoms_are_not_learnt():
     can, hand = Obj(p_WO=np.array([2.0, 0.0, 0.03])), Obj(p_WO=np.array([2.5, 0.0, 0.64]))
     assert r._on_floor(Obj(objects=[can, hand])) == [can]
     r.eyes.close()
+
+
+def test_an_item_let_go_of_beside_the_base_is_looked_for_there_and_one_on_the_robot_forgotten():
+    import numpy as np
+
+    from wastesort.runs.floor import SAME_ITEM_M, FloorRun, Remembered
+
+    r = FloorRun(FloorRunConfig(seed=3, masks="truth", classifier="oracle",
+                                layout_changes={"items": 2}), None, None)  # fmt: skip
+    X_WB = r.st.X_WB()
+    beside_W = (X_WB @ [0.0, 0.6, 0.5, 1.0])[:3]  # off the base's side, 0.5 m up
+    k = Remembered(np.array([2.0, 2.0, 0.04]), "metal")
+    r.known = [k]
+    r.fell(k, beside_W, 1.0)
+    assert r.next_item() is k and np.allclose(k.p_W, [*beside_W[:2], 0.04])
+    from types import SimpleNamespace as Obj
+
+    # A bounce and a roll from there: still this item, seen as what it is now.
+    def sighting(dx, label):
+        p = k.p_W + [dx, 0.0, 0.0]
+        return Obj(p_WO=p, p_W=p, bin=Obj(value=label), material=label, occluded=0.0)
+
+    rolled, far = sighting(0.3, "plastic"), sighting(1.0, "paper")
+    seen = Obj(objects=[far, rolled])
+    assert r._matching(seen, k).object is rolled
+    assert k.label == "plastic" and k.within_m == SAME_ITEM_M
+    on_robot_W = (X_WB @ [-0.2, 0.1, 0.6, 1.0])[:3]  # over the bins on its back
+    r.fell(k, on_robot_W, 2.0)
+    assert k not in r.known and r.next_item() is None
+    assert [e["on_robot"] for e in r.log.events if e["event"] == "fell"] == [False, True]
+    r.eyes.close()
+
+
+def test_an_item_with_no_way_to_it_over_known_floor_waits_for_more_looks_then_the_explored_room():
+    import numpy as np
+
+    from wastesort.runs.floor import FloorRun, Remembered
+
+    r = FloorRun(FloorRunConfig(seed=3, masks="truth", classifier="oracle",
+                                layout_changes={"items": 2}), None, None)  # fmt: skip
+    k = Remembered(np.array([2.0, 2.0, 0.04]), "metal")  # no floor seen yet: no way to it
+    r.known = [k]
+    t0 = r.d.time
+    r.pick(k)
+    assert not k.given_up and k.unreached_at == r.eyes.looks and r.d.time == t0
+    assert r.next_item() is None  # till the next look
+    r.eyes.looks += 1
+    assert r.next_item() is k
+    r.explored = True  # the room explored: the floor it could not see is driven over too
+    assert r.approach(k, 0.95)
+    assert np.linalg.norm(r.st.base_pose()[:2] - k.p_W[:2]) < 1.0
+    r.eyes.close()
