@@ -75,6 +75,10 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
 HANG_CLEAR_M = 0.05  # … or what the hand holds clears the rim by this
+# The carry to the bins at this fraction of the arm's speed limits (its accelerations at the
+# square of it): at 0.64 one held item in seven slipped from the 3 N grip on the way, 1–2 s into
+# the move (27 of 190 over the main job's 20 rooms, at a6e425a).
+CARRY_SPEED_FRACTION = 0.4
 HELD_MARGIN_M = 0.01  # the held item's box, from its cloud, this much wider a side
 # An item let go on the way to the bins lies near the floor under where the hand let go, give
 # or take its fall's bounce and roll: looked for this far about that point.
@@ -370,10 +374,11 @@ class FloorRun:
         hangs_m = float(held.centre_T[2] + held.half_T[2])
         above = max(DROP_ABOVE_M, hangs_m + HANG_CLEAR_M)
         self.hold_watch.arm()
-        res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6, held=held)
+        res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6,
+                    speed_fraction=CARRY_SPEED_FRACTION, held=held)  # fmt: skip
         if not res.placed and above > DROP_ABOVE_M:
             res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6,
-                        held=held)  # fmt: skip
+                        speed_fraction=CARRY_SPEED_FRACTION, held=held)  # fmt: skip
         self.hold_watch.disarm()
         if res.placed and res.held_at_open:
             self.stats["released"] += 1
