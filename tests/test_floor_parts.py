@@ -152,7 +152,7 @@ def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
     assert np.linalg.norm(watch.lost_at_W - p_open) < 0.01
     assert not over_footprint(watch.lost_at_W, st.X_WB(), st.layout.base_footprint,
                               ON_ROBOT_MARGIN_M)  # fmt: skip
-    assert np.linalg.norm((sc.p_W(cup) - watch.lost_at_W)[:2]) < FELL_WITHIN_M
+    assert np.linalg.norm((sc.p_W(cup) - watch.lost_at_W)[:2]) < FELL_WITHIN_M[0]
 
 
 def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held():

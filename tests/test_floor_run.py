@@ -131,10 +131,10 @@ def test_tried_out_items_get_another_round_and_phantoms_are_not_learnt():
     r.eyes.close()
 
 
-def test_an_item_let_go_of_beside_the_base_is_looked_for_there_and_one_on_the_robot_forgotten():
+def test_an_item_let_go_of_on_the_way_to_the_bins_is_looked_for_where_the_hand_let_go():
     import numpy as np
 
-    from wastesort.runs.floor import SAME_ITEM_M, FloorRun, Remembered
+    from wastesort.runs.floor import FELL_WITHIN_M, SAME_ITEM_M, FloorRun, Remembered
 
     r = FloorRun(FloorRunConfig(seed=3, masks="truth", classifier="oracle",
                                 layout_changes={"items": 2}), None, None)  # fmt: skip
@@ -144,21 +144,22 @@ def test_an_item_let_go_of_beside_the_base_is_looked_for_there_and_one_on_the_ro
     r.known = [k]
     r.fell(k, beside_W, 1.0)
     assert r.next_item() is k and np.allclose(k.p_W, [*beside_W[:2], 0.04])
+    assert k.within_m == FELL_WITHIN_M[0]
     from types import SimpleNamespace as Obj
 
-    # A bounce and a roll from there: still this item, seen as what it is now.
     def sighting(dx, label):
         p = k.p_W + [dx, 0.0, 0.0]
         return Obj(p_WO=p, p_W=p, bin=Obj(value=label), material=label, occluded=0.0)
 
+    # A bounce and a roll from there: still this item, seen as what it is now.
     rolled, far = sighting(0.3, "plastic"), sighting(1.0, "paper")
     seen = Obj(objects=[far, rolled])
     assert r._matching(seen, k).object is rolled
     assert k.label == "plastic" and k.within_m == SAME_ITEM_M
-    on_robot_W = (X_WB @ [-0.2, 0.1, 0.6, 1.0])[:3]  # over the bins on its back
-    r.fell(k, on_robot_W, 2.0)
-    assert k not in r.known and r.next_item() is None
-    assert [e["on_robot"] for e in r.log.events if e["event"] == "fell"] == [False, True]
+    over_W = (X_WB @ [-0.2, 0.1, 0.6, 1.0])[:3]  # over the bins on its back
+    r.fell(k, over_W, 2.0)
+    assert r.next_item() is k and k.within_m == FELL_WITHIN_M[1] > FELL_WITHIN_M[0]
+    assert [e["over_base"] for e in r.log.events if e["event"] == "fell"] == [False, True]
     r.eyes.close()
 
 

@@ -75,15 +75,13 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 # bin on the back and pushed on at its joint torques for 3.4 s of a run at 0.1 m (seed 9301).
 DROP_ABOVE_M = 0.22
 HANG_CLEAR_M = 0.05  # … or what the hand holds clears the rim by this
-# The carry to the bins at this fraction of the arm's speed limits (its accelerations at the
-# square of it): at 0.64 one held item in seven slipped from the 3 N grip on the way, 1–2 s into
-# the move (27 of 190 over the main job's 20 rooms, at a6e425a).
-CARRY_SPEED_FRACTION = 0.4
 HELD_MARGIN_M = 0.01  # the held item's box, from its cloud, this much wider a side
 # An item let go on the way to the bins lies near the floor under where the hand let go, give
-# or take its fall's bounce and roll: looked for this far about that point.
-FELL_WITHIN_M = 0.4
-ON_ROBOT_MARGIN_M = 0.05  # let go this near over the footprint, it fell onto the robot
+# or take its fall's bounce and roll: looked for this far about that point; let go over the
+# base (within a margin of its footprint), it may lie on the robot, or have come off it onto
+# the floor beside it, and is looked for farther.
+FELL_WITHIN_M = (0.4, 0.6)
+ON_ROBOT_MARGIN_M = 0.05
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
 # GPD's best hands by score that `mid_height_first` orders: its best 10 left out the upright hands
 # that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
@@ -374,11 +372,10 @@ class FloorRun:
         hangs_m = float(held.centre_T[2] + held.half_T[2])
         above = max(DROP_ABOVE_M, hangs_m + HANG_CLEAR_M)
         self.hold_watch.arm()
-        res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6,
-                    speed_fraction=CARRY_SPEED_FRACTION, held=held)  # fmt: skip
+        res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6, held=held)
         if not res.placed and above > DROP_ABOVE_M:
             res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6,
-                        speed_fraction=CARRY_SPEED_FRACTION, held=held)  # fmt: skip
+                        held=held)  # fmt: skip
         self.hold_watch.disarm()
         if res.placed and res.held_at_open:
             self.stats["released"] += 1
@@ -399,18 +396,17 @@ class FloorRun:
         self.to_ready()
 
     def fell(self, k: Remembered, p_W_let_go: np.ndarray, let_go_t: float) -> None:
-        """k left the hand on the way to the bins: to be looked for on the floor under where
-        the hand let go of it (and driven round meanwhile), or forgotten if it fell onto the
-        robot, out of the head camera's view, for a later look that sees it to learn it anew."""
-        on_robot = over_footprint(p_W_let_go, self.st.X_WB(), self.st.layout.base_footprint,
-                                  ON_ROBOT_MARGIN_M)  # fmt: skip
-        self.log.add(self.d.time, "fell", on_robot=on_robot, let_go_t=let_go_t,
+        """k left the hand on the way to the bins: to be looked for on the floor about where
+        the hand let go of it, and driven round meanwhile; if it is not seen there (it lies on
+        the robot, out of the head camera's view), it is forgotten, for a later look that sees
+        it to learn it anew. Forgotten at once when let go over the base, a bottle that came
+        off the robot's side was pushed about by the chassis four times (seed 9308)."""
+        over_base = over_footprint(p_W_let_go, self.st.X_WB(), self.st.layout.base_footprint,
+                                   ON_ROBOT_MARGIN_M)  # fmt: skip
+        self.log.add(self.d.time, "fell", over_base=over_base, let_go_t=let_go_t,
                      let_go_W=np.round(p_W_let_go, 3).tolist())  # fmt: skip
-        if on_robot:
-            self.known.remove(k)
-            return
         k.p_W = np.array([p_W_let_go[0], p_W_let_go[1], k.p_W[2]])
-        k.within_m = FELL_WITHIN_M
+        k.within_m = FELL_WITHIN_M[over_base]
 
     def to_ready(self) -> None:
         back_to_ready(self.st, 0.8)
