@@ -136,23 +136,6 @@ def test_a_whole_body_grasp_from_the_head_cameras_cloud_holds_a_cup():
     assert out.holds and st.drive.gripper.held_body(d) == sc.item_body[cup]
     # Base priority moves the base more than arm priority does.
     assert out.phases[0].base_share > out.phases[1].base_share + 0.1
-    # Let go of over the floor ahead, the cup is found under where the hand's watch saw it go.
-    from wastesort.runs.floor import FELL_WITHIN_M, ON_ROBOT_MARGIN_M
-    from wastesort.skills.hold_watch import HoldWatch, over_footprint
-
-    watch = HoldWatch(st)
-    st.watchers.append(watch)
-    watch.arm()
-    st.run(0.2)
-    assert watch.lost_at_W is None
-    p_open, t_open = watch.tcp_W(), d.time
-    st.drive.gripper.open(d)
-    st.run(1.5)
-    assert watch.lost_at_W is not None and watch.t_lost - t_open < 0.1
-    assert np.linalg.norm(watch.lost_at_W - p_open) < 0.01
-    assert not over_footprint(watch.lost_at_W, st.X_WB(), st.layout.base_footprint,
-                              ON_ROBOT_MARGIN_M)  # fmt: skip
-    assert np.linalg.norm((sc.p_W(cup) - watch.lost_at_W)[:2]) < FELL_WITHIN_M[0]
 
 
 def test_a_long_box_is_dropped_along_the_bins_long_side_whatever_the_wrist_held():
@@ -188,7 +171,6 @@ def _base_beside_a_wall():
     d.joint("base/y").qpos[0] = -4.0 + 0.36  # the long side 0.05 m off the wall
     mujoco.mj_forward(st.scene.model, d)
     grid = OccupancyGrid(GridSpec(st.layout.room_size))
-    grid.seen[:] = True  # the floor all seen, and clear
     r_base = float(np.hypot(*st.layout.base_footprint) / 2)
     nav = Navigator(st, grid, BaseLimits(), r_base)
     return st, nav
@@ -200,26 +182,6 @@ def test_a_base_left_nearer_a_wall_than_its_margin_can_still_drive_away_but_not_
     r = reachable(spec, nav._free_from_here([]), p)
     assert r.path_to(*spec.index(np.array([p[0], 0.0]))[0]) is not None  # out to the room
     assert r.path_to(*spec.index(np.array([p[0], -3.8]))[0]) is None  # not into the wall
-
-
-def test_the_base_drives_only_where_its_circle_covers_floor_seen_or_stood_on():
-    st, nav = _base_beside_a_wall()
-    spec, p = nav.grid.spec, st.base_pose()[:2]
-    ahead = spec.index(np.array([p[0], -2.0]))[0]
-    assert reachable(spec, nav._free_from_here([]), p).path_to(*ahead) is not None
-    # A patch of floor beside the way there never seen: the base keeps its circle off it.
-    gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
-    d_patch = np.linalg.norm(spec.centre(gx, gy) - [p[0] + 0.5, -3.0], axis=-1)
-    nav.grid.seen[d_patch < 0.2] = False
-    way = reachable(spec, nav._free_from_here([]), p).path_to(*ahead)
-    assert way is not None
-    for a, b in zip(way[:-1], way[1:]):
-        for t in np.linspace(0, 1, 20):
-            assert np.linalg.norm(a + t * (b - a) - [p[0] + 0.5, -3.0]) > nav.r_base + 0.1
-    # The base's own footprint was never seen, but it stands there: that floor is known.
-    nav.grid.seen[:] = False
-    assert nav.known_floor()[tuple(spec.index(p)[0])]
-    assert reachable(spec, nav._free_from_here([]), p).path_to(*ahead) is None
 
 
 def test_the_arm_plans_round_the_bins_it_carries_and_its_shut_fingers_are_no_touch():
@@ -264,29 +226,6 @@ def test_a_base_near_a_wall_drives_out_as_it_stands_before_it_turns():
     assert nav.go_to(p + (1.0, 1.2), np.pi / 2)
     assert hits.count == 0
     assert np.linalg.norm(st.base_pose()[:2] - (p + (1.0, 1.2))) < 0.05
-
-
-@pytest.mark.parametrize("told", [True, False])
-def test_a_base_with_an_item_behind_it_drives_off_before_it_turns(told):
-    """A can just behind the chassis, inside the circle its corners sweep: turning to go, the
-    base hits it, unless it is told of the can: then it drives off first, and touches nothing."""
-    from wastesort.runs.collisions import Collisions
-    from wastesort.skills.navigate import Navigator
-
-    st = _floor(items=1)
-    sc = st.scene
-    grid = OccupancyGrid(GridSpec(st.layout.room_size))
-    grid.seen[:] = True
-    nav = Navigator(st, grid, BaseLimits(), float(np.hypot(*st.layout.base_footprint) / 2))
-    p_W = (st.X_WB() @ [-0.42, 0.0, 0.0, 1.0])[:3]
-    sc.set_item_pose(0, (p_W[0], p_W[1], 0.2), (1.0, 0.0, 0.0, 0.0))
-    st.run(1.0)
-    hits = Collisions(st)
-    st.watchers.append(hits)
-    goal = st.base_pose()[:2] + (0.0, 1.5)
-    assert nav.go_to(goal, np.pi / 2, [sc.p_W(0)] if told else [])
-    assert (hits.count == 0) == told
-    assert np.linalg.norm(st.base_pose()[:2] - goal) < 0.05
 
 
 def test_the_velocity_law_without_turning_keeps_its_heading_and_goes_any_way():

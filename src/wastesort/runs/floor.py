@@ -33,7 +33,6 @@ from wastesort.motion.wholebody import WholeBodyController
 from wastesort.perceive.pipeline import by_nearness
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.sense.occupancy import GridSpec, OccupancyGrid
-from wastesort.skills.hold_watch import HoldWatch, over_footprint
 from wastesort.skills.navigate import VIEW_RANGE_M, Navigator
 from wastesort.skills.place import back_to_ready, place
 from wastesort.skills.throw import bin_target
@@ -76,12 +75,6 @@ ITEM_HEIGHT_AT_MOST_M = 0.3  # the cloud's points above this are not the item's
 DROP_ABOVE_M = 0.22
 HANG_CLEAR_M = 0.05  # … or what the hand holds clears the rim by this
 HELD_MARGIN_M = 0.01  # the held item's box, from its cloud, this much wider a side
-# An item let go on the way to the bins lies near the floor under where the hand let go, give
-# or take its fall's bounce and roll: looked for this far about that point; let go over the
-# base (within a margin of its footprint), it may lie on the robot, or have come off it onto
-# the floor beside it, and is looked for farther.
-FELL_WITHIN_M = (0.4, 0.6)
-ON_ROBOT_MARGIN_M = 0.05
 RETRY_APART_M = 0.015  # a retry's grasp centre this far, at least, from each failed one
 # GPD's best hands by score that `mid_height_first` orders: its best 10 left out the upright hands
 # that straddle a lying box 62 mm across in the 75 mm opening (seed 3), tilted ones pinching an
@@ -138,8 +131,6 @@ class Remembered:
     failed: list = field(default_factory=list)  # grasp centres, from the item, that held nothing
     rounds: int = 0  # rounds of MAX_TRIES it was given before this one
     tried_out: bool = False  # given up after MAX_TRIES: to try again in a later round
-    within_m: float = SAME_ITEM_M  # a sighting this near p_W is this item's
-    unreached_at: int | None = None  # the looks taken when no way to it over known floor was
 
 
 class FloorRun:
@@ -166,9 +157,8 @@ class FloorRun:
         self.grid = OccupancyGrid(GridSpec(lay.room_size), max_range_m=VIEW_RANGE_M[1])
         self.r_base = float(np.hypot(*lay.base_footprint) / 2)
         limits = BaseLimits(lay.base_speed, lay.base_turn_rate)
-        self.nav = Navigator(st, self.grid, limits, self.r_base, min(lay.base_footprint) / 2)
+        self.nav = Navigator(st, self.grid, limits, self.r_base)
         self.known: list[Remembered] = []
-        self.explored = False  # no viewpoint left that would show unseen floor
         self.lost: list[list] = []  # [p_W, times lost there]
         self.bins_B = bin_targets_B(st)
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
@@ -180,8 +170,6 @@ class FloorRun:
         self.collisions = Collisions(st, lambda name: self.log.add(self.d.time, "collision",
                                                                     touched=name))
         st.watchers.append(self.collisions)
-        self.hold_watch = HoldWatch(st)
-        st.watchers.append(self.hold_watch)
         self.ledger.keep_up(progress)
 
     # --- seeing -------------------------------------------------------------------------------
@@ -217,7 +205,6 @@ class FloorRun:
         view = self.nav.next_view(self.avoid(), np.random.default_rng([self.cfg.seed,
                                                                        self.eyes.looks]))
         if view is None or not self.nav.go_to(view[0], view[1], self.avoid()):
-            self.explored = True
             return False
         self.look()
         return True
@@ -226,23 +213,20 @@ class FloorRun:
 
     def next_item(self) -> Remembered | None:
         p = self.st.base_pose()[:2]
-        todo = [k for k in self.known if not k.given_up
-                and (self.explored or k.unreached_at != self.eyes.looks)]  # fmt: skip
+        todo = [k for k in self.known if not k.given_up]
         return min(todo, key=lambda k: np.linalg.norm(k.p_W[:2] - p), default=None)
 
     def approach(self, k: Remembered, standoff: float) -> bool:
         """Drive to a standoff from k facing it, by the shortest free way, k avoided too (the
         standoffs lie beyond its margin): a standoff on k's far side was reached across k, the
-        chassis pushing it (seed 3). Over floor it knows while it explores; once the room is
-        explored, over floor it could not see too."""
+        chassis pushing it (seed 3)."""
         p_here = self.st.base_pose()[:2]
         u0 = np.arctan2(*(p_here - k.p_W[:2])[::-1])
-        for known_only in (True, False) if self.explored else (True,):
-            for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
-                a = u0 + off + k.rounds * np.pi / 2
-                p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
-                if self.nav.go_to(p, float(a + np.pi), self.avoid(), known_only):
-                    return True
+        for off in np.radians([0, 30, -30, 60, -60, 90, -90, 135, -135, 180]):
+            a = u0 + off + k.rounds * np.pi / 2
+            p = k.p_W[:2] + standoff * np.array([np.cos(a), np.sin(a)])
+            if self.nav.go_to(p, float(a + np.pi), self.avoid()):
+                return True
         return False
 
     def pick(self, k: Remembered) -> None:
@@ -257,10 +241,6 @@ class FloorRun:
             return
         for standoff in (STANDOFF_M, CLOSER_M):
             if not self.approach(k, standoff):
-                if not self.explored:  # to try again after the next look, when more is known
-                    k.unreached_at = self.eyes.looks
-                    self.log.add(d.time, "unreached", reason="no way over floor it knows")
-                    return
                 k.given_up = "no base pose it can drive to reaches it"
                 self.log.add(d.time, "skip", reason=k.given_up)
                 return
@@ -329,8 +309,8 @@ class FloorRun:
         # Partly hidden or not, the sighting nearest k is k: an item cut by the image's edge
         # was dropped for another in full view, and lost where it lay (seed 9301).
         for n in by_nearness(self._on_floor(seen), k.p_W, max_occluded=1.0):
-            if same_spot(n.object.p_WO, k.p_W, k.within_m):
-                k.p_W, k.label, k.within_m = n.object.p_WO.copy(), n.object.bin.value, SAME_ITEM_M
+            if same_spot(n.object.p_WO, k.p_W):
+                k.p_W = n.object.p_WO.copy()
                 return n
         return None
 
@@ -371,12 +351,10 @@ class FloorRun:
         self.log.add(d.time, "garbage_trash", lot=lot_number(lot), bin=k.label)
         hangs_m = float(held.centre_T[2] + held.half_T[2])
         above = max(DROP_ABOVE_M, hangs_m + HANG_CLEAR_M)
-        self.hold_watch.arm()
         res = place(self.st, None, self.bins_B[k.label], above_m=above, open_s=0.6, held=held)
         if not res.placed and above > DROP_ABOVE_M:
             res = place(self.st, None, self.bins_B[k.label], above_m=DROP_ABOVE_M, open_s=0.6,
                         held=held)  # fmt: skip
-        self.hold_watch.disarm()
         if res.placed and res.held_at_open:
             self.stats["released"] += 1
             k.given_up = "picked"
@@ -384,29 +362,11 @@ class FloorRun:
                 self.ledger.released(lot, f"bin_{k.label}", k.label)
         else:
             self.stats["dropped"] += 1
-            watch = self.hold_watch
-            if watch.lost_at_W is None:  # held till the open, out of the bins' reach
-                watch.lost_at_W, watch.t_lost = watch.tcp_W(), float(d.time)
-            let_go_W, let_go_t = watch.lost_at_W, round(watch.t_lost, 3)
             self.st.drive.gripper.open(d)
             if lot is not None:
                 self.ledger.dropped(lot)
             self.log.add(d.time, "dropped", lot=lot_number(lot), reason=res.reason or "slipped")
-            self.fell(k, let_go_W, let_go_t)
         self.to_ready()
-
-    def fell(self, k: Remembered, p_W_let_go: np.ndarray, let_go_t: float) -> None:
-        """k left the hand on the way to the bins: to be looked for on the floor about where
-        the hand let go of it, and driven round meanwhile; if it is not seen there (it lies on
-        the robot, out of the head camera's view), it is forgotten, for a later look that sees
-        it to learn it anew. Forgotten at once when let go over the base, a bottle that came
-        off the robot's side was pushed about by the chassis four times (seed 9308)."""
-        over_base = over_footprint(p_W_let_go, self.st.X_WB(), self.st.layout.base_footprint,
-                                   ON_ROBOT_MARGIN_M)  # fmt: skip
-        self.log.add(self.d.time, "fell", over_base=over_base, let_go_t=let_go_t,
-                     let_go_W=np.round(p_W_let_go, 3).tolist())  # fmt: skip
-        k.p_W = np.array([p_W_let_go[0], p_W_let_go[1], k.p_W[2]])
-        k.within_m = FELL_WITHIN_M[over_base]
 
     def to_ready(self) -> None:
         back_to_ready(self.st, 0.8)
@@ -475,9 +435,9 @@ def held_box(X_WT: np.ndarray, cloud_W: np.ndarray, support) -> HeldBox:
     return HeldBox.around((p - X_WT[:3, 3]) @ X_WT[:3, :3], HELD_MARGIN_M)
 
 
-def same_spot(p_W: np.ndarray, q_W: np.ndarray, within_m: float = SAME_ITEM_M) -> bool:
-    """Whether two places on the floor are one item's, within `within_m` of each other."""
-    return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < within_m)
+def same_spot(p_W: np.ndarray, q_W: np.ndarray) -> bool:
+    """Whether two places on the floor are one item's, within SAME_ITEM_M of each other."""
+    return bool(np.linalg.norm((np.asarray(p_W) - np.asarray(q_W))[:2]) < SAME_ITEM_M)
 
 
 def mid_height_first(grasps, cloud_W: np.ndarray, support) -> list:
@@ -530,6 +490,6 @@ def run(cfg: FloorRunConfig, model: Path | None = None, out_dir: Path | None = N
         k = r.next_item()
         if k is not None:
             r.pick(k)
-        elif not r.explore() and not r.another_round() and r.next_item() is None:
+        elif not r.explore() and not r.another_round():
             break
     return r.finish(time.perf_counter() - wall0)

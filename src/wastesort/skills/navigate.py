@@ -29,48 +29,22 @@ ITEM_MARGIN_M = 0.10  # … and off an item it has not decided to pick
 
 
 class Navigator:
-    def __init__(self, station, grid: OccupancyGrid, limits: BaseLimits, r_base: float,
-                 r_inner: float | None = None):  # fmt: skip
-        """`r_base`: the radius of the chassis's circumscribed circle; `r_inner`: of its inscribed
-        one (r_base if not given)."""
+    def __init__(self, station, grid: OccupancyGrid, limits: BaseLimits, r_base: float):
         self.st, self.grid, self.limits, self.r_base = station, grid, limits, r_base
-        self.r_inner = r_base if r_inner is None else r_inner
         self.d = station.scene.data
         self.views: list[np.ndarray] = []  # (x, y, yaw) of every look, for the frontier
         self.path_W: list[np.ndarray] = [station.base_pose()[:2].copy()]
         self.distance_m = 0.0
         self.v_now = 0.0
         self._wall_distance: tuple[np.ndarray, np.ndarray] | None = None
-        self.stood_on = np.zeros_like(grid.seen)  # cells the chassis has covered
-        self._stand(station.base_pose()[:2])
 
-    def _stand(self, p_W: np.ndarray, turned: bool = False) -> None:
-        """Mark the floor the chassis covers at p_W as stood on: its inscribed circle, or where it
-        `turned` in place its circumscribed one and a cell (the floor about the base the head
-        camera never marks, its own body in view: `OccupancyGrid.add`)."""
-        spec = self.grid.spec
-        radius = self.r_base + spec.cell if turned else self.r_inner
-        r, n = int(np.ceil(radius / spec.cell)), spec.n
-        ix, iy = spec.index(p_W)[0]
-        gx, gy = np.mgrid[max(ix - r, 0) : min(ix + r + 1, n), max(iy - r, 0) : min(iy + r + 1, n)]
-        near = np.linalg.norm(spec.centre(gx, gy) - np.asarray(p_W)[:2], axis=-1) <= radius
-        self.stood_on[gx[near], gy[near]] = True
-
-    def known_floor(self) -> np.ndarray:
-        """Cells whose floor the robot knows: seen by its head camera, or stood on."""
-        return self.grid.seen | self.stood_on
-
-    def _free_from_here(self, avoid_W, known_only: bool = True) -> np.ndarray:
+    def _free_from_here(self, avoid_W) -> np.ndarray:
         """The free cells, with the cells about the base freed that are no nearer a wall or any
         item of `avoid_W` than the base is now: after a reach it may stand within a wall's or an
         item's margin (its footprint's circle is wider than the footprint), and must be able to
-        drive out of it, not into it. The base's circle keeps off floor it knows nothing of: the
-        chassis ran into cans lying where the head camera had never looked (seed 9301), unless
-        not `known_only`."""
-        spec = self.grid.spec
+        drive out of it, not into it."""
         free = ~self.blocked(avoid_W)
-        if known_only:
-            free &= ~inflate(~self.known_floor(), self.r_base, spec.cell)
+        spec = self.grid.spec
         gx, gy = np.mgrid[0 : spec.n, 0 : spec.n]
         cells = spec.centre(gx, gy)
         p = self.st.base_pose()[:2]
@@ -137,13 +111,11 @@ class Navigator:
 
         return guard
 
-    def drive_path(self, path: list[np.ndarray], yaw_goal: float | None, most_s: float = 30.0,
-                   avoid_W=()):  # fmt: skip
+    def drive_path(self, path: list[np.ndarray], yaw_goal: float | None, most_s: float = 30.0):
         """Along `path` (points in W, the first where the base stands), facing yaw_goal at its
-        end; then halt. Near a wall or one of the items `avoid_W` it goes without turning."""
+        end; then halt."""
         st, spec = self.st, self.grid.spec
         to_wall = self.wall_distance()
-        items = np.array([np.asarray(q, float)[:2] for q in avoid_W]).reshape(-1, 2)
         t_end = self.d.time + most_s
         for i, p in enumerate(path[1:], 1):
             last = i == len(path) - 1
@@ -153,15 +125,11 @@ class Navigator:
                 turn = 0.0 if yaw_goal is None else abs(wrap(yaw_goal - pose[2]))
                 if (not last and dist < 0.15) or (last and dist < 0.03 and turn < 0.05):
                     break
-                # Nearer a wall or an item than its circle's radius and margin (a reach can
-                # leave it so), a turn would sweep the chassis's corners into it: it drives out
-                # as it stands (the chassis pushed a wall for 30 s, turning to go, seed 9300; it
-                # hit a can it had given up on, turning away from it, seed 9312).
-                # At its goal, off any item's margin, it turns as it must.
+                # Nearer a wall than its circle's radius and margin (a reach can leave it so),
+                # a turn would sweep the chassis's corners into it: it drives out as it stands
+                # (the chassis pushed a wall for 30 s, turning to go, seed 9300).
                 ix, iy = spec.index(pose[:2])[0]
-                near_item = (np.linalg.norm(items - pose[:2], axis=1) < self.r_base + ITEM_MARGIN_M)
-                tight = to_wall[ix, iy] < self.r_base + WALL_MARGIN_M or (
-                    bool(near_item.any()) and not (last and dist < 0.03))
+                tight = to_wall[ix, iy] < self.r_base + WALL_MARGIN_M
                 v = velocity_toward(pose, p, yaw_goal if last else None, self.limits, self.v_now,
                                     CONTROL_S, turn=not tight)  # fmt: skip
                 self.v_now = float(np.hypot(*v[:2]))
@@ -170,26 +138,23 @@ class Navigator:
                 now = st.base_pose()[:2]
                 self.distance_m += float(np.linalg.norm(now - self.path_W[-1]))
                 self.path_W.append(now.copy())
-                self._stand(now)
         st.set_base_velocity((0.0, 0.0, 0.0))
         self.v_now = 0.0
         st.run(0.3)  # halt
-        self._stand(st.base_pose()[:2], turned=yaw_goal is not None)
 
     def turn_to(self, yaw: float) -> None:
         here = self.st.base_pose()[:2]
         self.drive_path([here, here], yaw, most_s=8.0)
 
-    def go_to(self, p_goal: np.ndarray, yaw: float, avoid_W=(), known_only: bool = True) -> bool:
-        """By the shortest free way to p_goal, facing yaw there, over floor it knows unless not
-        `known_only`; False if there is none."""
+    def go_to(self, p_goal: np.ndarray, yaw: float, avoid_W=()) -> bool:
+        """By the shortest free way to p_goal, facing yaw there; False if there is none."""
         spec = self.grid.spec
-        r = reachable(spec, self._free_from_here(avoid_W, known_only), self.st.base_pose()[:2])
+        r = reachable(spec, self._free_from_here(avoid_W), self.st.base_pose()[:2])
         path = r.path_to(*spec.index(np.asarray(p_goal))[0])
         if path is None:
             return False
         path = [self.st.base_pose()[:2], *path[1:-1], np.asarray(p_goal, float)[:2]]
-        self.drive_path(path, yaw, avoid_W=avoid_W)
+        self.drive_path(path, yaw)
         return True
 
     def next_view(self, avoid_W, rng: np.random.Generator):
