@@ -185,8 +185,9 @@ def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
 def _rises(drive, q0: np.ndarray):
     """For each of CLEAR_RISES_M in turn, as it is asked for: [joints] with the TCP that far
     straight above where q0 has it; rises IK finds no joints for are left out."""
+    X0 = drive.ik.fk(q0)
     for rise_m in CLEAR_RISES_M:
-        X = drive.ik.fk(q0)
+        X = X0.copy()
         X[2, 3] += rise_m
         ik = drive.ik.solve(X, q0)
         if ik.ok:
