@@ -27,6 +27,7 @@ KEYS = [
     "grasps_attempted",
     "grasp_success_first_try",
     "grasp_success",
+    "grasp_success_with_retries",
     "items_per_hour",
     "coverage",
     "distance_driven_m",
@@ -54,6 +55,10 @@ def test_the_robot_explores_picks_and_trashes_with_every_state_logged(small_room
         assert state in names
     assert s["landed_correct"] >= 1 and s["landed_wrong"] == 0
     assert s["landed_correct"] <= s["grasps_succeeded"] <= s["grasps_attempted"]
+    # Items held within their retries: at least those held at once, at most one a grasp held.
+    assert s["first_tries_held"] <= s["held_within_retries"] <= s["grasps_succeeded"]
+    assert s["held_within_retries"] <= s["first_tries"]
+    assert s["grasp_success_with_retries"] >= s["grasp_success_first_try"]
     assert s["collisions"] == 0 and s["coverage"] > 0.5 and s["distance_driven_m"] > 1.0
     assert s["ee_error_mm_median_at_grasp"] < 10.0
     assert sum(s["time_budget_s"].values()) == pytest.approx(s["sim_seconds"], abs=0.05)

@@ -30,7 +30,8 @@ MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accur
 
 
 # The floor robot's own measures, besides the books' rates.
-FLOOR_MEASURES = ("collection_rate", "grasp_success_first_try", "grasp_success",
+FLOOR_MEASURES = ("collection_rate", "grasp_success_first_try", "grasp_success_with_retries",
+                  "grasp_success",
                   "items_per_hour", "coverage", "distance_driven_m",
                   "ee_error_mm_median_at_grasp", "base_share_reach_phase1",
                   "base_share_reach_phase2")  # fmt: skip
@@ -180,14 +181,17 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
         for name, k, of in (("toss_accuracy", hit, n), ("sort_accuracy", right, landed)):
             out[p][f"{name}_pooled"] = fraction(k, of)
             out[p][f"{name}_pooled_ci95"] = list(wilson95(k, of))
+        # The pedestals' and the floor's own counts.
         for k in ("items_total", "unstable_after_release", "collisions", "first_tries",
-                  "first_tries_held"):  # the pedestals' and the floor's own counts  # fmt: skip
+                  "first_tries_held", "held_within_retries"):  # fmt: skip
             if mine and k in mine[0]:
                 out[p][k] = int(sum(r[k] for r in mine))
         if isinstance(cfg, floor.FloorRunConfig):
             out[p] |= {k: mean_ci95([r[k] for r in mine]) for k in FLOOR_MEASURES}
             for name, k, of in (("collection_rate", right, out[p]["items_total"]),
                                 ("grasp_success_first_try", out[p]["first_tries_held"],
+                                 out[p]["first_tries"]),
+                                ("grasp_success_with_retries", out[p]["held_within_retries"],
                                  out[p]["first_tries"]),
                                 ("grasp_success", out[p]["grasps_succeeded"],
                                  out[p]["grasps_attempted"])):  # fmt: skip

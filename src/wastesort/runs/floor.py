@@ -131,6 +131,7 @@ class Remembered:
     failed: list = field(default_factory=list)  # grasp centres, from the item, that held nothing
     rounds: int = 0  # rounds of MAX_TRIES it was given before this one
     tried_out: bool = False  # given up after MAX_TRIES: to try again in a later round
+    held: bool = False  # a grasp of it has held once
 
 
 class FloorRun:
@@ -163,7 +164,7 @@ class FloorRun:
         self.bins_B = bin_targets_B(st)
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0, "first_tries": 0, "first_try_held": 0,
-                      "lost": 0}  # fmt: skip
+                      "held_within_retries": 0, "lost": 0}  # fmt: skip
         self.ee_errors: list[float] = []
         self.shares: tuple[list[float], list[float]] = ([], [])
         self.starts = [st.scene.p_W(it.id)[:2].round(3).tolist() for it in st.scene.items]
@@ -297,6 +298,10 @@ class FloorRun:
             return
         self.stats["grasps_succeeded"] += 1
         self.stats["first_try_held"] += first
+        # The item-level rate the retries are for: held by its first grasp or one of the two
+        # retries, the later rounds not counted.
+        self.stats["held_within_retries"] += k.rounds == 0 and not k.held
+        k.held = True
         self.trash(k, lot, held_box(self.hand.X_WT(grasp.X_WG), target.sample_points_W,
                                     self.eyes.settings.support))  # fmt: skip
 
@@ -401,8 +406,11 @@ class FloorRun:
             "grasp_success_first_try": fraction(self.stats["first_try_held"],
                                                 self.stats["first_tries"]),  # fmt: skip
             "grasp_success": fraction(held, tried),
+            "grasp_success_with_retries": fraction(self.stats["held_within_retries"],
+                                                   self.stats["first_tries"]),  # fmt: skip
             "first_tries": self.stats["first_tries"],
             "first_tries_held": self.stats["first_try_held"],
+            "held_within_retries": self.stats["held_within_retries"],
             "items_per_hour": rate_per_hour(c["sorted"], sim_s),
             "coverage": round(self.grid.coverage(self.free_floor()), 3),
             "distance_driven_m": round(self.nav.distance_m, 2),
