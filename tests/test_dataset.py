@@ -126,7 +126,7 @@ def test_background_share_swaps_the_floor_and_keeps_the_items(tmp_path):
         out = tmp_path / f"share{share}"
         spec = DatasetSpec(out, 2, seed=4, stations=("conveyor",), width=160, height=120,
                            max_items=5, background_share=share)  # fmt: skip
-        assert generate(spec, workers=1) == 2
+        assert generate(spec)[0] == 2
         renders.append({p.name: imageio.imread(p) for p in (out / "images").rglob("*.png")})
     coco = COCO(str(tmp_path / "share0.0" / "coco_all.json"))
     for img in coco.loadImgs(coco.getImgIds()):

@@ -8,8 +8,9 @@ import sys
 import mujoco
 import pytest
 
-from wastesort.bench.episodes import EpisodeBench, done_rows, settings
+from wastesort.bench.episodes import EpisodeBench, settings
 from wastesort.runs.conveyor import RunConfig, run
+from wastesort.tasks import Task, Where, run_tasks
 
 KEYS = (
     "station", "placement", "seed", "sim_seconds", "wall_seconds", "items_seen",
@@ -195,7 +196,11 @@ def test_bench_rows_from_another_install_are_not_resumed(tmp_path):
     rows = [{"episode": 0, "placement": "toss", "settings": other},
             {"episode": 0, "placement": "place", "settings": mine}]  # fmt: skip
     out.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    assert [r["placement"] for r in done_rows(out, bench)] == ["place"]
+    ran = []
+    tasks = [Task({"episode": 0, "placement": p}, 0, lambda p=p: ran.append(p) or {})
+             for p in ("toss", "place")]  # fmt: skip
+    run_tasks(tasks, Where(), out, mine)
+    assert ran == ["toss"]
 
 
 def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():

@@ -79,6 +79,30 @@ def user_errors(fn):
     return wrapper
 
 
+WORKERS_HELP = "Local Dask worker processes, one task each at a time (1: one after another, here)."
+SCHEDULER_OPTION = typer.Option(
+    None, help="tcp://HOST:PORT of a running Dask scheduler to run the tasks on (--workers is "
+    "then the cluster's)."
+)
+CLUSTER_OPTION = typer.Option(
+    None, help="slurm | pbs: start Dask workers as batch jobs with dask-jobqueue."
+)
+CLUSTER_CONFIG_OPTION = typer.Option(
+    None, help="YAML for --cluster: cores, memory, walltime, jobs, queue, … "
+    "(docs/cluster.example.yaml)."
+)
+
+
+def where_to_run(workers: int, scheduler: str | None, cluster: str | None,
+                 cluster_config: Path | None):  # fmt: skip
+    """The tasks' `Where`, checked before anything runs."""
+    from wastesort.tasks import Where
+
+    where = Where(workers, scheduler, cluster, cluster_config)
+    where.validate()
+    return where
+
+
 @app.command("fetch-robots")
 @user_errors
 def fetch_robots() -> None:
@@ -140,7 +164,10 @@ def dataset(
     images: int = typer.Option(1000, help="Images in all (80/10/10 train/val/test)."),
     station: list[str] = typer.Option(["conveyor", "pedestals", "floor"], help=STATION_HELP),
     seed: int = typer.Option(0, help="Seeds every scene; use a new one for a fresh test set."),
-    workers: int = typer.Option(2, help="Processes rendering in parallel."),
+    workers: int = typer.Option(2, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     max_items: int = typer.Option(12, help="Most items in one arrangement (dense clutter)."),
     frames_per_scene: int = typer.Option(
         6, help="Arrangements rendered per scene build; fewer gives more item looks per image."
@@ -157,7 +184,7 @@ def dataset(
     """Render labelled, domain-randomised detection data; rerun to finish an interrupted run."""
     from rich.progress import Progress
 
-    from wastesort.dataset.generate import DatasetSpec, generate
+    from wastesort.dataset.generate import DatasetSpec, generate, plan_jobs
 
     spec = DatasetSpec(
         out, images, seed, tuple(station), max_items=max_items, width=width, height=height,
@@ -165,12 +192,13 @@ def dataset(
         background_share=background_share,
     )  # fmt: skip
     spec.validate()
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
     with Progress(console=console) as bar:
-        task = bar.add_task("rendering", total=images)
-        existing = len(list((out / "ann").glob("*.json"))) if (out / "ann").is_dir() else 0
-        bar.update(task, completed=min(existing, images))
-        made = generate(spec, workers, progress=lambda n: bar.advance(task, n))
+        task = bar.add_task("rendering scenes", total=len(plan_jobs(spec)))
+        made, failed = generate(spec, where, progress=lambda n: bar.advance(task, n))
     console.print(f"{made} images rendered, {images - made} already there; {out / 'data.yaml'}")
+    for r in failed:
+        console.print(f"scene {r['scene']} failed: {r['error']}; rerun to render it again")
 
 
 @app.command("kind-crops")
@@ -391,15 +419,19 @@ def grasp_data(
     seed: int = typer.Option(3000, help="Keep apart from the benchmark's seeds."),
     station: str = typer.Option("pedestals", help="pedestals | conveyor (heaps)"),
     explore: int = typer.Option(20, help="Pick at random among each scene's best N hands."),
-    workers: int = typer.Option(1, help="Processes running trials side by side."),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
 ) -> None:
     """Execute GPD hand candidates in simulation and record their features and outcome."""
     from wastesort.bench.grasp import GraspBench, collect_outcomes
 
     cfg = GraspBench("gpd", station, trials, seed)
     cfg.validate()
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
     n = with_bar(
-        "grasp outcomes", trials, lambda a: collect_outcomes(cfg, out, explore, a, workers)
+        "grasp outcomes", trials, lambda a: collect_outcomes(cfg, out, explore, a, where)
     )
     console.print(f"{n} new trials → {out}")
 
@@ -638,7 +670,13 @@ def bench_grasp(
     masks: str = typer.Option("truth", help="truth (the simulator's) | model (the detector's)"),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector, with --masks model."),
     force: float = typer.Option(20.0, help="Grip force the pads hold, N."),
-    workers: int = typer.Option(1, help="Processes running trials in parallel."),
+    out: Path | None = typer.Option(
+        None, help="JSONL of every trial, appended as each finishes; a rerun resumes."
+    ),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Plan on the perceived cloud, then pick with the simulated arm: success, rates, speed.
@@ -650,10 +688,12 @@ def bench_grasp(
     cfgs = [GraspBench(m, station, trials, seed, masks, force) for m in method]
     for cfg in cfgs:
         cfg.validate()
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
     results = []
     for cfg in cfgs:
         results.append(
-            with_bar(f"{cfg.method} grasps", trials, lambda a, c=cfg: run(c, model, a, workers))
+            with_bar(f"{cfg.method} grasps", trials,
+                     lambda a, c=cfg: run(c, model, a, where, out))  # fmt: skip
         )
     if as_json:
         print(json.dumps(results[0] if len(results) == 1 else {"runs": results}))
@@ -672,9 +712,13 @@ def bench_toss(
     ),
     grip: float = typer.Option(15.0, help="Grip force, N."),
     throw: str = typer.Option(TOSS_THROW_DEFAULT, help=THROW_HELP),
-    workers: int = typer.Option(1, help="Processes running trials in parallel."),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     out: Path | None = typer.Option(
-        None, help="JSONL of every throw (input of fit-toss-residual)."
+        None, help="JSONL of every throw (input of fit-toss-residual), appended as each "
+        "finishes; a rerun resumes."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
@@ -683,7 +727,8 @@ def bench_toss(
 
     cfg = TossBench(trials, seed, residual, grip, throw)
     cfg.validate()
-    result = with_bar("tosses", trials, lambda a: run(cfg, a, workers, out))
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
+    result = with_bar("tosses", trials, lambda a: run(cfg, a, where, out))
     report(result, as_json, f"tosses ({trials} trials)")
 
 
@@ -703,7 +748,10 @@ def bench_throw_grid(
     residual: bool = typer.Option(
         True, help="arc: correct each kind's speed by models/toss_residual_iiwa14.json."
     ),
-    workers: int = typer.Option(1, help="Processes running trials in parallel."),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     out: Path | None = typer.Option(
         None, help="Folder for throw_grid.jsonl (input of fit-toss-residual) and throw_grid.png."
     ),
@@ -717,7 +765,8 @@ def bench_throw_grid(
     cfg.validate()
     if out is not None and out.exists() and not out.is_dir():
         raise ConfigError("out", f"{out} is a file, not a folder")
-    result = with_bar("throws", len(cfg.cells()) * trials, lambda a: run(cfg, a, workers, out))
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
+    result = with_bar("throws", len(cfg.cells()) * trials, lambda a: run(cfg, a, where, out))
     if as_json:
         print(json.dumps(result))
         return
@@ -800,7 +849,10 @@ def fit_toss_residual(
 def bench_run(
     station: str = typer.Option("conveyor", help=STATION_HELP),
     episodes: int = typer.Option(4, help="Episodes per placement, each with its own seed."),
-    workers: int = typer.Option(1, help="Processes."),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
     out: Path = typer.Option(Path("out/bench_run.jsonl"), help="Results, one row per episode."),
     placement: list[str] | None = typer.Option(None, help="toss and/or place (both by default)"),
@@ -823,8 +875,7 @@ def bench_run(
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
-    """Episodes of a station's closed loop in a process pool, resumable; means with 95 %
-    intervals."""
+    """Episodes of a station's closed loop as Dask tasks, resumable; means with 95 % intervals."""
     from wastesort.bench.episodes import EpisodeBench, run_episodes
     from wastesort.runs.conveyor import RunConfig
     from wastesort.runs.pedestals import PedestalsRunConfig
@@ -857,12 +908,13 @@ def bench_run(
         )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
     if masks == "model":
         from wastesort.perceive.detector import Detector
 
         Detector(model, threads=1)
     total = episodes * len(placement)
-    result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, workers, a))
+    result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, where, a))
     report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
 
 
@@ -872,7 +924,10 @@ def bench_offsets(
     speed: list[float] = typer.Option([0.1, 0.15, 0.2, 0.25, 0.3], help="Belt speeds, m/s."),
     minutes: float = typer.Option(1.0, help="Simulated minutes per speed."),
     seed: int = typer.Option(8000),
-    workers: int = typer.Option(1, help="Processes."),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """The conveyor paper's fitted grasp offset against belt speed vs the intercept, same picks."""
@@ -881,8 +936,9 @@ def bench_offsets(
     for v in speed:
         if not 0 < v <= 0.6:
             raise ConfigError("speed", f"must be in (0, 0.6] m/s, got {v}")
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
     result = with_bar("belt speeds", len(speed),
-                      lambda a: offset_study(tuple(speed), minutes, seed, workers, a))  # fmt: skip
+                      lambda a: offset_study(tuple(speed), minutes, seed, where, a))  # fmt: skip
     report(result, as_json, "grasp offset: fitted (the conveyor paper's) vs intercept")
 
 

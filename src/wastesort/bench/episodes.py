@@ -1,4 +1,4 @@
-"""Episodes of a station's closed loop in a pool of processes: `wastesort bench run`.
+"""Episodes of a station's closed loop as tasks (`wastesort.tasks`): `wastesort bench run`.
 
 Each episode is one `wastesort run` with its own seed (the bench's seed plus its index) and
 placement; its summary is appended to the results file as it finishes, so an interrupted bench
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, replace
-from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +21,9 @@ from wastesort.perceive.tracking import fit_offset
 from wastesort.runs import conveyor, floor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
 from wastesort.runs.ledger import fraction
+from wastesort.tasks import Task, Where, run_tasks, stack_versions, succeeded
 
-from .grasp import in_pool, wilson95
+from .grasp import wilson95
 
 MEASURES = ("sorted_per_hour", "tosses_per_hour", "grasps_per_hour", "toss_accuracy",
             "sort_accuracy", "wall_seconds")  # fmt: skip
@@ -61,20 +61,6 @@ class EpisodeBench:
         self.run.validate()
 
 
-# An episode is deterministic for its seed under one install; physics, IK and trajectories
-# move with these packages' versions, which the dependencies leave free. Rows resume, and
-# benches compare, only under the same ones.
-STACK = ("mujoco", "numpy", "scipy", "ruckig", "mink", "onnxruntime")
-
-
-def stack_versions() -> dict[str, str]:
-    return {name: version(name) for name in STACK}
-
-
-def _key(row: dict) -> tuple:
-    return row["episode"], row["placement"]
-
-
 def settings(bench: EpisodeBench) -> dict:
     """What makes two benches' episodes the same, as it is written in each row (the VLM's
     settings left out: the bench runs without one), with the stack's versions."""
@@ -88,49 +74,15 @@ def _one(cfg, episode: int, model: Path | None) -> dict:
     return {"episode": episode} | _loop(cfg).run(cfg, model).summary
 
 
-def done_rows(out: Path, bench: EpisodeBench) -> list[dict]:
-    """Rows already in `out` from a bench with these settings (rows of other settings stay in
-    the file and out of this bench's figures)."""
-    if not out.is_file():
-        return []
-    rows, mine = [], settings(bench)
-    for n, line in enumerate(out.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            raise ConfigError("out", f"{out}: line {n} is not JSON") from None
-        if row.get("settings") == mine:
-            rows.append(row)
-    return rows
-
-
 def run_episodes(
-    bench: EpisodeBench, out: Path, model: Path | None, workers: int = 1, progress=None
+    bench: EpisodeBench, out: Path, model: Path | None, where: Where = Where(), progress=None
 ) -> dict:
     bench.validate()
-    rows = done_rows(out, bench)
-    have = {_key(r) for r in rows}
-    jobs = [
-        (replace(bench.run, placement=p, seed=bench.seed + i), i, model)
-        for i in range(bench.episodes)
-        for p in bench.placements
-        if (i, p) not in have
-    ]
-    if progress:
-        progress(len(have))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    mine = settings(bench)
-    with out.open("a") as f:
-        for row in in_pool(_one, jobs, workers):
-            row["settings"] = mine
-            f.write(json.dumps(row) + "\n")
-            f.flush()
-            rows.append(row)
-            if progress:
-                progress(1)
-    return aggregate([r for r in rows if r["episode"] < bench.episodes], bench)
+    tasks = [Task({"episode": i, "placement": p}, bench.seed + i, _one,
+                  (replace(bench.run, placement=p, seed=bench.seed + i), i, model))
+             for i in range(bench.episodes) for p in bench.placements]  # fmt: skip
+    rows = run_tasks(tasks, where, out, settings(bench), progress)
+    return aggregate(rows, bench)
 
 
 def mean_ci95(values: list[float]) -> dict:
@@ -146,13 +98,17 @@ def mean_ci95(values: list[float]) -> dict:
 
 def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
     cfg = bench.run
+    failed = [r for r in rows if r.get("failed")]
+    rows = succeeded(rows)
     out: dict = {"station": _loop(cfg).__name__.rsplit(".", 1)[-1], "episodes": bench.episodes,
                  "seed": bench.seed, "minutes": cfg.minutes, "items": cfg.items,
                  "masks": cfg.masks, "classifier": cfg.classifier,
                  "throw": getattr(cfg, "throw", None),
                  "belt_speed": getattr(cfg, "belt_speed", None),
                  "feed_rate": getattr(cfg, "feed_rate", None),
-                 "versions": stack_versions()}  # fmt: skip
+                 "versions": stack_versions(),
+                 "failed": [{k: r[k] for k in ("episode", "placement", "seed", "error")}
+                            for r in failed]}  # fmt: skip
     for p in bench.placements:
         mine = [r for r in rows if r["placement"] == p]
         out[p] = {k: mean_ci95([r[k] for r in mine]) for k in MEASURES}
@@ -203,12 +159,12 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
     return out
 
 
-def _aims(cfg: RunConfig) -> list[dict]:
-    return [e for e in run(cfg).events if e["event"] == "close" and "aim_error_m" in e]
+def _aims(cfg: RunConfig) -> dict:
+    return {"aims": [e for e in run(cfg).events if e["event"] == "close" and "aim_error_m" in e]}
 
 
 def offset_study(
-    speeds: tuple[float, ...], minutes: float, seed: int, workers: int = 1, progress=None
+    speeds: tuple[float, ...], minutes: float, seed: int, where: Where = Where(), progress=None
 ) -> dict:
     """The paper's grasp offset against the intercept. One episode per belt speed (the
     simulator's masks); at every close command the item's true along-belt move since it was
@@ -217,13 +173,10 @@ def offset_study(
     far that method would aim off, against the intercept's own aim error on the same picks."""
     if not speeds:
         raise ConfigError("speeds", "give at least one belt speed")
-    jobs = [(RunConfig(belt_speed=v, minutes=minutes, masks="truth", seed=seed + k),)
-            for k, v in enumerate(speeds)]  # fmt: skip
-    aims = []
-    for rows in in_pool(_aims, jobs, workers):
-        aims += rows
-        if progress:
-            progress(1)
+    tasks = [Task({"speed": k}, seed + k, _aims,
+                  (RunConfig(belt_speed=v, minutes=minutes, masks="truth", seed=seed + k),))
+             for k, v in enumerate(speeds)]  # fmt: skip
+    aims = [a for r in succeeded(run_tasks(tasks, where, progress=progress)) for a in r["aims"]]
     aims = [a for a in aims if a["belt_speed"] > 0]
     if len(aims) < 5:
         raise ConfigError("minutes", f"only {len(aims)} grasps to fit on; run longer")

@@ -9,10 +9,8 @@ interval, so a few trials are not over-read.
 
 from __future__ import annotations
 
-import json
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -30,12 +28,12 @@ from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, by_nearness, perceive
-from wastesort.sense.camera import one_render_thread
 from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
 from wastesort.skills.pick import UNREACHABLE, pick
 from wastesort.stations.calibration import support_plane
 from wastesort.stations.stage import settle
+from wastesort.tasks import Task, Where, read_rows, run_tasks, stack_versions, succeeded
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -249,39 +247,17 @@ def trial(cfg: GraspBench, index: int, detector: Detector | None) -> dict:
 
 
 def collect_outcomes(
-    cfg: GraspBench, out: Path, explore: int = 20, progress=None, workers: int = 1
+    cfg: GraspBench, out: Path, explore: int = 20, progress=None, where: Where = Where()
 ) -> int:
     """GPD hands picked at random among each scene's best `explore`, executed, and written one
     JSON row each (features, success) to `out`; trials already in the file are skipped, so an
     interrupted run completes when rerun. Returns the rows written now."""
-    done = set()
-    if out.is_file():
-        done = {json.loads(line)["trial"] for line in out.read_text().splitlines() if line}
-    out.parent.mkdir(parents=True, exist_ok=True)
     gpd = replace(cfg, method="gpd")
-    todo = [i for i in range(cfg.trials) if i not in done]
-    if progress:
-        progress(cfg.trials - len(todo))
-    written = 0
-    with out.open("a") as f:
-        for row in in_pool(_explore_one, [(gpd, i, explore) for i in todo], workers):
-            f.write(json.dumps(row) + "\n")
-            f.flush()  # what is written survives an interruption
-            written += 1
-            if progress:
-                progress(1)
-    return written
-
-
-def in_pool(fn, jobs: list[tuple], workers: int):
-    """fn(*job) for each job, yielded as each finishes: here, or in a pool of processes."""
-    if workers <= 1:
-        for job in jobs:
-            yield fn(*job)
-        return
-    with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
-        for f in as_completed([pool.submit(fn, *job) for job in jobs]):
-            yield f.result()
+    before = len(read_rows(out))
+    tasks = [Task({"trial": i}, cfg.seed, _explore_one, (gpd, i, explore))
+             for i in range(cfg.trials)]  # fmt: skip
+    run_tasks(tasks, where, out, bench_settings(gpd) | {"explore": explore}, progress)
+    return len(read_rows(out)) - before
 
 
 def _explore_one(cfg: GraspBench, i: int, explore: int) -> dict:
@@ -320,16 +296,22 @@ def _trial_job(cfg: GraspBench, index: int, model: Path | None) -> dict:
     return trial(cfg, index, detector) | {"trial": index}
 
 
-def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int = 1) -> dict:
+def bench_settings(cfg, *free: str) -> dict:
+    """What makes two benches' trials the same, as written in each row: the bench's fields but
+    its trial count and the `free` ones (which choose trials, not what a trial is), with the
+    stack's versions."""
+    return {k: v for k, v in asdict(cfg).items() if k not in ("trials", *free)} | {
+        "versions": stack_versions()}
+
+
+def run(cfg: GraspBench, model: Path | None = None, progress=None, where: Where = Where(),
+        out: Path | None = None) -> dict:  # fmt: skip
     cfg.validate()
     if cfg.masks == "model":
         Detector(model)  # a missing or broken model fails here, before any trial runs
-    rows: list[dict] = []
-    for row in in_pool(_trial_job, [(cfg, i, model) for i in range(cfg.trials)], workers):
-        rows.append(row)
-        if progress:
-            progress(1)
-    rows.sort(key=lambda r: r["trial"])
+    tasks = [Task({"trial": i}, cfg.seed, _trial_job, (cfg, i, model)) for i in range(cfg.trials)]
+    every = run_tasks(tasks, where, out, bench_settings(cfg), progress)
+    rows = succeeded(every)
     n = len(rows)
     ok = sum(r["success"] for r in rows)
     plan_ms = [ms for r in rows for ms in r.get("plan_ms", [])]
@@ -362,4 +344,5 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, workers: int 
         "under_a_pad": {"hands": len(under), "held": int(sum(under))},
         # Heaps where the planner found no hand on the nearest object and grasped another.
         "not_the_nearest": sum(r.get("target_rank", 0) > 0 for r in rows),
+        "failed_trials": len(every) - n,
     }

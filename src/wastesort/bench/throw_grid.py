@@ -14,7 +14,6 @@ through the rim's height.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -28,13 +27,14 @@ from wastesort.runs.pedestals import ARC_GRID, THROW_LIMITS, THROWS
 from wastesort.skills.arc_throw import arc_toss, arcs_for, why_no_arcs
 from wastesort.skills.keyframe_throw import keyframe_toss, keyframes_for
 from wastesort.skills.throw import bin_target
+from wastesort.tasks import Task, Where, run_tasks, succeeded
 from wastesort.toss.keyframes import TABLE_I, TARGET_Z_M
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 from wastesort.world.layouts import BinPlacement
 from wastesort.world.taxonomy import KINDS, MATERIAL_BIN, material_of
 
-from .grasp import in_pool, wilson95
+from .grasp import bench_settings, wilson95
 
 # The YCB cracker box, sugar box and tomato soup can of the paper, by our nearest kinds.
 STAND_INS = ("cardboard_box", "drink_carton", "food_can")
@@ -183,20 +183,17 @@ def _keyframe_columns(st, target) -> dict:
             "v_throw": round(k.v_throw, 3), "t_swing": round(k.t_swing_s, 4)}  # fmt: skip
 
 
-def run(cfg: ThrowGridBench, progress=None, workers: int = 1, out: Path | None = None) -> dict:
+def run(
+    cfg: ThrowGridBench, progress=None, where: Where = Where(), out: Path | None = None
+) -> dict:
     cfg.validate()
     use = cfg.residual and cfg.throw == "arc"
     residual = load_residual(residual_path("iiwa14")) if use else TossResidual()
-    jobs = [(cfg, c, k, residual) for c in cfg.cells() for k in range(cfg.trials)]
-    rows = []
-    for row in in_pool(trial, jobs, workers):
-        rows.append(row)
-        if progress:
-            progress(1)
-    rows.sort(key=lambda r: (r["cell"], r["trial"]))
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "throw_grid.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    tasks = [Task({"cell": c, "trial": k}, cfg.seed, trial, (cfg, c, k, residual))
+             for c in cfg.cells() for k in range(cfg.trials)]  # fmt: skip
+    rows_file = None if out is None else out / "throw_grid.jsonl"
+    every = run_tasks(tasks, where, rows_file, bench_settings(cfg, "targets"), progress)
+    failed = len(every) - len(rows := succeeded(every))
     cells = [_cell(cfg, c, [r for r in rows if r["cell"] == c]) for c in cfg.cells()]
     held = [r for r in rows if r.get("reason") != HAND_OVER_FAILED]
     n = len(held)
@@ -209,6 +206,7 @@ def run(cfg: ThrowGridBench, progress=None, workers: int = 1, out: Path | None =
         "seed": cfg.seed,
         "residual": bool(cfg.residual and cfg.throw == "arc"),
         "trials": len(rows),
+        "failed_trials": failed,
         "hand_over_failed": len(rows) - n,
         "thrown": sum(r["thrown"] for r in held),
         "s1": fraction(sum(r.get("s1", False) for r in held), n),

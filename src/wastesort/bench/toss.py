@@ -11,7 +11,6 @@ really was, from which the release noise of the ballistic model is measured.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,11 +23,12 @@ from wastesort.runs.ledger import median
 from wastesort.skills.arc_throw import arc_toss, arcs_for
 from wastesort.skills.pick import pick
 from wastesort.skills.throw import bin_target, toss, toss_limits, tosses_for
+from wastesort.tasks import Task, Where, run_tasks, succeeded
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability
 from wastesort.toss.release import plan_release
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual
 
-from .grasp import GraspBench, held, in_pool, plan_for, scene, wilson95
+from .grasp import GraspBench, bench_settings, held, plan_for, scene, wilson95
 
 
 @dataclass(frozen=True)
@@ -119,18 +119,12 @@ def release_noise(rows: list[dict]) -> dict:
     }
 
 
-def run(cfg: TossBench, progress=None, workers: int = 1, out: Path | None = None) -> dict:
+def run(cfg: TossBench, progress=None, where: Where = Where(), out: Path | None = None) -> dict:
     cfg.validate()
     residual = load_residual() if cfg.residual else TossResidual()
-    rows = []
-    for row in in_pool(trial, [(cfg, i, residual) for i in range(cfg.trials)], workers):
-        rows.append(row)
-        if progress:
-            progress(1)
-    rows.sort(key=lambda r: r["trial"])
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    tasks = [Task({"trial": i}, cfg.seed, trial, (cfg, i, residual)) for i in range(cfg.trials)]
+    every = run_tasks(tasks, where, out, bench_settings(cfg), progress)
+    rows = succeeded(every)
     thrown = [r for r in rows if r["thrown"]]
     ok = sum(r["correct"] for r in thrown)
     errors = [np.hypot(*r["landing_error_m"]) for r in thrown if "landing_error_m" in r]

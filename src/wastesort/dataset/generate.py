@@ -10,8 +10,7 @@ an interrupted run completes when rerun with the same arguments.
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -19,7 +18,8 @@ import numpy as np
 
 from wastesort import stations
 from wastesort.errors import ConfigError
-from wastesort.sense.camera import RGBDCamera, one_render_thread
+from wastesort.sense.camera import RGBDCamera
+from wastesort.tasks import Task, Where, run_tasks, stack_versions
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -188,25 +188,28 @@ def _write(spec: DatasetSpec, name: str, split: str, rgb, seg, items) -> None:
     ann.write_text(json.dumps({k: v for k, v in record.items() if k != "yolo"}))
 
 
-def generate(spec: DatasetSpec, workers: int = 1, progress=None) -> int:
-    """Render what is missing, then (re)write the COCO files and data.yaml. Returns images made."""
+def _scene_task(spec: DatasetSpec, job: SceneJob) -> dict:
+    return {"station": job.station, "images": render_job(spec, job)}
+
+
+def generate(spec: DatasetSpec, where: Where = Where(), progress=None) -> tuple[int, list[dict]]:
+    """Render what is missing (the images on disk are the record of what is done: a scene with
+    any missing is rendered), one task a scene, then (re)write the COCO files and data.yaml.
+    Returns the images made and the failed scenes' rows; every scene's row is in scenes.jsonl."""
     from .formats import write_coco, write_data_yaml
 
     spec.validate()
-    todo = [j for j in plan_jobs(spec) if not job_done(spec, j)]
-    made = 0
-    if workers <= 1:
-        for job in todo:
-            made += render_job(spec, job)
-            if progress:
-                progress(job.n_images)
-    else:
-        with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
-            for f in as_completed([pool.submit(render_job, spec, j) for j in todo]):
-                n = f.result()
-                made += n
-                if progress:
-                    progress(n)
+    jobs = plan_jobs(spec)
+    todo = [j for j in jobs if not job_done(spec, j)]
+    if progress:
+        progress(len(jobs) - len(todo))
+    tasks = [Task({"scene": j.scene, "first_image": j.first_image, "n_images": j.n_images},
+                  spec.seed, _scene_task, (spec, j)) for j in todo]  # fmt: skip
+    settings = {k: v for k, v in asdict(spec).items() if k not in ("out", "images")}
+    rows = run_tasks(tasks, where, spec.out / "scenes.jsonl",
+                     settings | {"versions": stack_versions()},
+                     progress, resume=False)  # fmt: skip
+    made = sum(r.get("images", 0) for r in rows)
     write_coco(spec.out)
     write_data_yaml(spec.out)
-    return made
+    return made, [r for r in rows if r.get("failed")]
