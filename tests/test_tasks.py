@@ -195,3 +195,43 @@ def test_bench_cli_refuses_a_bad_cluster_file_with_one_line(tmp_path):
                        capture_output=True, text=True)  # fmt: skip
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [f"wastesort: {f}: memory: missing"]
+
+
+def test_ctrl_c_stops_a_bench_cleanly_and_the_same_command_resumes(tmp_path):
+    out = tmp_path / "grasps.jsonl"
+    cmd = [sys.executable, "-m", "wastesort.cli", "bench", "grasp", "--trials", "4",
+           "--workers", "2", "--out", str(out), "--json"]  # fmt: skip
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while p.poll() is None and len(read_rows(out)) < 1:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "wastesort: interrupted; the same command resumes"
+    kept = len(read_rows(out))
+    assert 1 <= kept < 4
+    again = subprocess.run(cmd, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["trials"] == 4
+    assert [r["trial"] for r in read_rows(out)] == [0, 1, 2, 3]
+
+
+def test_a_torn_last_line_is_cut_and_the_run_goes_on(tmp_path):
+    out = tmp_path / "rows.jsonl"
+    run_tasks(squares(2), Where(1), out, {"bench": "squares"})
+    out.write_text(out.read_text() + '{"i": 2, "squ')  # killed in the middle of a write
+    rows = run_tasks(squares(4), Where(1), out, {"bench": "squares"})
+    assert [r["square"] for r in rows] == [0, 1, 4, 9]
+    assert [r["i"] for r in read_rows(out)] == [0, 1, 2, 3]
+
+
+def test_bench_tasks_measures_the_schedulers_cost_per_task():
+    p = subprocess.run([sys.executable, "-m", "wastesort.cli", "bench", "tasks", "--tasks", "50",
+                        "--workers", "2", "--json"], capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout)
+    assert r["workers"] == 2 and r["tasks"] == 50
+    assert 0 < r["ms_per_task"] < 1000 and r["start_seconds"] > 0
+    p = subprocess.run([sys.executable, "-m", "wastesort.cli", "bench", "tasks", "--workers", "1"],
+                       capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 2 and "workers" in p.stderr

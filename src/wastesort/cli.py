@@ -66,7 +66,8 @@ def with_bar(label: str, total: int, job):
 
 
 def user_errors(fn):
-    """Turn a WastesortError into its one-line message on stderr and exit code 2."""
+    """Turn a WastesortError into its one-line message on stderr and exit code 2, and Ctrl-C
+    into one line and 130 (what a long command wrote stays, for the same command to resume)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -75,6 +76,9 @@ def user_errors(fn):
         except WastesortError as e:
             print(f"wastesort: {e}", file=sys.stderr)
             raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            print("wastesort: interrupted; the same command resumes", file=sys.stderr)
+            raise typer.Exit(130) from None
 
     return wrapper
 
@@ -916,6 +920,25 @@ def bench_run(
     total = episodes * len(placement)
     result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, where, a))
     report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
+
+
+@bench_app.command("tasks")
+@user_errors
+def bench_tasks(
+    tasks: int = typer.Option(200, help="Tasks that do nothing, through the scheduler."),
+    workers: int = typer.Option(2, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """The task runner's own cost: workers' start-up, and milliseconds per task."""
+    from wastesort.tasks import scheduler_overhead
+
+    if tasks < 1:
+        raise ConfigError("tasks", f"must be >= 1, got {tasks}")
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
+    report(scheduler_overhead(where, tasks), as_json, "task runner overhead")
 
 
 @bench_app.command("offsets")

@@ -225,6 +225,40 @@ def _on_dask(tasks: list[Task], where: Where) -> Iterator[tuple[Task, dict]]:
             cluster.close()
 
 
+def _nothing(i: int) -> dict:
+    return {}
+
+
+def scheduler_overhead(where: Where, tasks: int = 200) -> dict:
+    """What the runner itself costs on `where`: the seconds until its workers are up, and the
+    milliseconds a task that does nothing takes through the scheduler, submitted and gathered
+    as the benches' tasks are (the cluster's throughput over all its workers)."""
+    from distributed import as_completed
+
+    where.validate()
+    if where.here:
+        raise ConfigError("workers", "the overhead is a cluster's: give --workers 2 or more, "
+                          "--scheduler or --cluster")  # fmt: skip
+    t0 = time.perf_counter()
+    client, cluster = _client(where)
+    try:
+        client.register_plugin(WorkerSetup(os.environ.get("MENAGERIE_ROOT")))
+        client.wait_for_workers(where.workers if where.cluster is None else 1)
+        start_s = time.perf_counter() - t0
+        workers = len(client.scheduler_info()["workers"])
+        t1 = time.perf_counter()
+        futures = [client.submit(_call, _nothing, (i,), pure=False) for i in range(tasks)]
+        for f in as_completed(futures):
+            f.result()
+        per_task_s = (time.perf_counter() - t1) / tasks
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return {"workers": workers, "tasks": tasks, "start_seconds": round(start_s, 3),
+            "ms_per_task": round(1e3 * per_task_s, 3)}  # fmt: skip
+
+
 # --- the results file ---------------------------------------------------------------------------
 
 
@@ -232,9 +266,20 @@ def _key_of(row: dict, fields: tuple[str, ...]) -> tuple:
     return tuple(row.get(k) for k in fields)
 
 
+def _drop_torn_tail(out: Path) -> None:
+    """An interruption in the middle of a write leaves a last line with no newline: cut it."""
+    if not out.is_file():
+        return
+    data = out.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with out.open("r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
 def read_rows(out: Path) -> list[dict]:
     if not out.is_file():
         return []
+    _drop_torn_tail(out)
     rows = []
     for n, line in enumerate(out.read_text().splitlines(), 1):
         if not line.strip():
@@ -292,6 +337,7 @@ def run_tasks(
     sink = None
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
+        _drop_torn_tail(out)
         sink = out.open("a")
     try:
         finished = _here(todo) if where.here else _on_dask(todo, where)
