@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import cloudpickle
 import pytest
@@ -168,8 +169,6 @@ def test_where_and_cluster_files_are_checked_by_field(tmp_path):
 
 @pytest.mark.parametrize("kind", ["slurm", "pbs"])
 def test_the_example_cluster_file_makes_a_job_script(kind):
-    from pathlib import Path
-
     import dask_jobqueue
 
     example = Path(__file__).parents[1] / "docs" / "cluster.example.yaml"
@@ -235,3 +234,13 @@ def test_bench_tasks_measures_the_schedulers_cost_per_task():
     p = subprocess.run([sys.executable, "-m", "wastesort.cli", "bench", "tasks", "--workers", "1"],
                        capture_output=True, text=True)  # fmt: skip
     assert p.returncode == 2 and "workers" in p.stderr
+
+
+def test_the_shipped_detector_travels_as_none_and_each_worker_finds_its_own():
+    from wastesort.cli import for_workers
+    from wastesort.perceive.detector import Detector
+    from wastesort.perceive.onnx_model import SHIPPED_DETECTOR
+
+    assert for_workers(SHIPPED_DETECTOR) is None
+    assert for_workers(Path("mine.onnx")) == Path("mine.onnx")
+    assert Detector(None, kinds=None).names == Detector(SHIPPED_DETECTOR, kinds=None).names

@@ -97,6 +97,12 @@ CLUSTER_CONFIG_OPTION = typer.Option(
 )
 
 
+def for_workers(model: Path) -> Path | None:
+    """The shipped detector as None, which each worker finds in its own install; another model
+    by its path, the same on every worker's machine."""
+    return None if Path(model).resolve() == SHIPPED_DETECTOR.resolve() else model
+
+
 def where_to_run(workers: int, scheduler: str | None, cluster: str | None,
                  cluster_config: Path | None):  # fmt: skip
     """The tasks' `Where`, checked before anything runs."""
@@ -697,7 +703,7 @@ def bench_grasp(
     for cfg in cfgs:
         results.append(
             with_bar(f"{cfg.method} grasps", trials,
-                     lambda a, c=cfg: run(c, model, a, where, out))  # fmt: skip
+                     lambda a, c=cfg: run(c, for_workers(model), a, where, out))  # fmt: skip
         )
     if as_json:
         print(json.dumps(results[0] if len(results) == 1 else {"runs": results}))
@@ -918,6 +924,7 @@ def bench_run(
 
         Detector(model, threads=1)
     total = episodes * len(placement)
+    model = for_workers(model)
     result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, where, a))
     report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
 

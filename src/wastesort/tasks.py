@@ -187,8 +187,14 @@ def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
             yield t, _failed(t, e)
 
 
+# The workers this runner starts keep Dask's sampling profiler off: nothing reads its profiles
+# (no dashboard), and it samples each task's stack every 10 ms.
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
+
 def _client(where: Where):
     """A Dask client for `where` and the cluster it started (None for an existing one)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if where.scheduler is not None:
@@ -196,12 +202,13 @@ def _client(where: Where):
             return Client(where.scheduler, timeout="10s"), None
         except (OSError, TimeoutError) as e:
             raise ConfigError("scheduler", f"cannot reach {where.scheduler}: {e}") from None
-    if where.cluster is not None:
-        cluster = jobqueue_cluster(where.cluster, where.cluster_config)
-    else:
-        cluster = LocalCluster(n_workers=where.workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None,
-                               env={"LP_NUM_THREADS": "1"})  # fmt: skip
+    with dask.config.set(WORKER_CONFIG):
+        if where.cluster is not None:
+            cluster = jobqueue_cluster(where.cluster, where.cluster_config)
+        else:
+            cluster = LocalCluster(n_workers=where.workers, threads_per_worker=1,
+                                   processes=True, host="127.0.0.1", dashboard_address=None,
+                                   env={"LP_NUM_THREADS": "1"})  # fmt: skip
     return Client(cluster), cluster
 
 

@@ -285,7 +285,7 @@ def _explore_one(cfg: GraspBench, i: int, explore: int) -> dict:
     return row
 
 
-_DETECTORS: dict[Path, Detector] = {}
+_DETECTORS: dict[Path | None, Detector] = {}
 
 
 def _trial_job(cfg: GraspBench, index: int, model: Path | None) -> dict:

@@ -27,7 +27,12 @@ import numpy as np
 from wastesort.errors import ConfigError
 from wastesort.perceive.kind_classifier import KindClassifier
 from wastesort.perceive.mask_refine import refine_mask
-from wastesort.perceive.onnx_model import SHIPPED_KINDS_MODEL, class_names, open_session
+from wastesort.perceive.onnx_model import (
+    SHIPPED_DETECTOR,
+    SHIPPED_KINDS_MODEL,
+    class_names,
+    open_session,
+)
 from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
 
 STRIDE = 32
@@ -164,7 +169,7 @@ class Detector:
 
     def __init__(
         self,
-        model: Path,
+        model: Path | None,
         imgsz: int = 320,
         conf: float = 0.25,
         iou: float = 0.5,
@@ -181,7 +186,9 @@ class Detector:
         `multi_label`: with a classifier, each item is also reported under
         every other kind whose score passes `conf`, as Ultralytics' validator scores a box
         under every class that passes (its `multi_label`): the metrics' protocol, where a
-        station takes one kind an item."""
+        station takes one kind an item. `model` None: the shipped detector, where this
+        process's install has it (a worker on another machine has it at its own path)."""
+        model = SHIPPED_DETECTOR if model is None else model
         self.session, meta = open_session(model, threads)
         self.names = class_names(model, meta)
         self.imgsz, self.conf, self.iou = imgsz, conf, iou
