@@ -23,7 +23,7 @@ import os
 import socket
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from importlib.metadata import version
 from pathlib import Path
 
@@ -43,6 +43,14 @@ RUN_FIELDS = ("host", "task_seconds")
 
 def stack_versions() -> dict[str, str]:
     return {name: version(name) for name in STACK}
+
+
+def settings_of(cfg, *free: str) -> dict:
+    """What makes two runs' tasks the same, as each row records it: a config dataclass's fields
+    but the `free` ones (those that choose tasks, such as a trial count, not what a task is),
+    with the stack's versions."""
+    return {k: v for k, v in asdict(cfg).items() if k not in free} | {
+        "versions": stack_versions()}
 
 
 @dataclass(frozen=True)

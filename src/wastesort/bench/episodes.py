@@ -10,7 +10,7 @@ of items sorted per hour.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from wastesort.perceive.tracking import fit_offset
 from wastesort.runs import conveyor, floor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
 from wastesort.runs.ledger import fraction
-from wastesort.tasks import Task, Where, run_tasks, stack_versions, succeeded
+from wastesort.tasks import Task, Where, run_tasks, settings_of, stack_versions, succeeded
 
 from .grasp import wilson95
 
@@ -64,10 +64,8 @@ class EpisodeBench:
 def settings(bench: EpisodeBench) -> dict:
     """What makes two benches' episodes the same, as it is written in each row (the VLM's
     settings left out: the bench runs without one), with the stack's versions."""
-    cfg = asdict(bench.run)
-    for k in ("placement", "seed", "vlm"):
-        cfg.pop(k)
-    return json.loads(json.dumps(cfg | {"bench_seed": bench.seed, "versions": stack_versions()}))
+    mine = settings_of(bench.run, "placement", "seed", "vlm") | {"bench_seed": bench.seed}
+    return json.loads(json.dumps(mine))
 
 
 def _one(cfg, episode: int, model: Path | None) -> dict:

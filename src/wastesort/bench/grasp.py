@@ -10,7 +10,7 @@ interval, so a few trials are not over-read.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -33,7 +33,7 @@ from wastesort.sense.snapshot import capture_all
 from wastesort.skills.pick import UNREACHABLE, pick
 from wastesort.stations.calibration import support_plane
 from wastesort.stations.stage import settle
-from wastesort.tasks import Task, Where, read_rows, run_tasks, stack_versions, succeeded
+from wastesort.tasks import Task, Where, read_rows, run_tasks, settings_of, succeeded
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -256,7 +256,7 @@ def collect_outcomes(
     before = len(read_rows(out))
     tasks = [Task({"trial": i}, cfg.seed, _explore_one, (gpd, i, explore))
              for i in range(cfg.trials)]  # fmt: skip
-    run_tasks(tasks, where, out, bench_settings(gpd) | {"explore": explore}, progress)
+    run_tasks(tasks, where, out, settings_of(gpd, "trials") | {"explore": explore}, progress)
     return len(read_rows(out)) - before
 
 
@@ -296,21 +296,13 @@ def _trial_job(cfg: GraspBench, index: int, model: Path | None) -> dict:
     return trial(cfg, index, detector) | {"trial": index}
 
 
-def bench_settings(cfg, *free: str) -> dict:
-    """What makes two benches' trials the same, as written in each row: the bench's fields but
-    its trial count and the `free` ones (which choose trials, not what a trial is), with the
-    stack's versions."""
-    return {k: v for k, v in asdict(cfg).items() if k not in ("trials", *free)} | {
-        "versions": stack_versions()}
-
-
 def run(cfg: GraspBench, model: Path | None = None, progress=None, where: Where = Where(),
         out: Path | None = None) -> dict:  # fmt: skip
     cfg.validate()
     if cfg.masks == "model":
         Detector(model)  # a missing or broken model fails here, before any trial runs
     tasks = [Task({"trial": i}, cfg.seed, _trial_job, (cfg, i, model)) for i in range(cfg.trials)]
-    every = run_tasks(tasks, where, out, bench_settings(cfg), progress)
+    every = run_tasks(tasks, where, out, settings_of(cfg, "trials"), progress)
     rows = succeeded(every)
     n = len(rows)
     ok = sum(r["success"] for r in rows)

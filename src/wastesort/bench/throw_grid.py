@@ -27,14 +27,14 @@ from wastesort.runs.pedestals import ARC_GRID, THROW_LIMITS, THROWS
 from wastesort.skills.arc_throw import arc_toss, arcs_for, why_no_arcs
 from wastesort.skills.keyframe_throw import keyframe_toss, keyframes_for
 from wastesort.skills.throw import bin_target
-from wastesort.tasks import Task, Where, run_tasks, succeeded
+from wastesort.tasks import Task, Where, run_tasks, settings_of, succeeded
 from wastesort.toss.keyframes import TABLE_I, TARGET_Z_M
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 from wastesort.world.layouts import BinPlacement
 from wastesort.world.taxonomy import KINDS, MATERIAL_BIN, material_of
 
-from .grasp import bench_settings, wilson95
+from .grasp import wilson95
 
 # The YCB cracker box, sugar box and tomato soup can of the paper, by our nearest kinds.
 STAND_INS = ("cardboard_box", "drink_carton", "food_can")
@@ -192,7 +192,7 @@ def run(
     tasks = [Task({"cell": c, "trial": k}, cfg.seed, trial, (cfg, c, k, residual))
              for c in cfg.cells() for k in range(cfg.trials)]  # fmt: skip
     rows_file = None if out is None else out / "throw_grid.jsonl"
-    every = run_tasks(tasks, where, rows_file, bench_settings(cfg, "targets"), progress)
+    every = run_tasks(tasks, where, rows_file, settings_of(cfg, "trials", "targets"), progress)
     failed = len(every) - len(rows := succeeded(every))
     cells = [_cell(cfg, c, [r for r in rows if r["cell"] == c]) for c in cfg.cells()]
     held = [r for r in rows if r.get("reason") != HAND_OVER_FAILED]

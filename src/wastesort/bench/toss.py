@@ -23,12 +23,12 @@ from wastesort.runs.ledger import median
 from wastesort.skills.arc_throw import arc_toss, arcs_for
 from wastesort.skills.pick import pick
 from wastesort.skills.throw import bin_target, toss, toss_limits, tosses_for
-from wastesort.tasks import Task, Where, run_tasks, succeeded
+from wastesort.tasks import Task, Where, run_tasks, settings_of, succeeded
 from wastesort.toss.ballistics import ReleaseNoise, hit_probability
 from wastesort.toss.release import plan_release
 from wastesort.toss.residual import TossResidual, flight_ratio, load_residual
 
-from .grasp import GraspBench, bench_settings, held, plan_for, scene, wilson95
+from .grasp import GraspBench, held, plan_for, scene, wilson95
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ def run(cfg: TossBench, progress=None, where: Where = Where(), out: Path | None 
     cfg.validate()
     residual = load_residual() if cfg.residual else TossResidual()
     tasks = [Task({"trial": i}, cfg.seed, trial, (cfg, i, residual)) for i in range(cfg.trials)]
-    every = run_tasks(tasks, where, out, bench_settings(cfg), progress)
+    every = run_tasks(tasks, where, out, settings_of(cfg, "trials"), progress)
     rows = succeeded(every)
     thrown = [r for r in rows if r["thrown"]]
     ok = sum(r["correct"] for r in thrown)

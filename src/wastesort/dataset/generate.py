@@ -10,7 +10,7 @@ an interrupted run completes when rerun with the same arguments.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -19,7 +19,7 @@ import numpy as np
 from wastesort import stations
 from wastesort.errors import ConfigError
 from wastesort.sense.camera import RGBDCamera
-from wastesort.tasks import Task, Where, run_tasks, stack_versions
+from wastesort.tasks import Task, Where, run_tasks, settings_of
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
 
@@ -205,9 +205,7 @@ def generate(spec: DatasetSpec, where: Where = Where(), progress=None) -> tuple[
         progress(len(jobs) - len(todo))
     tasks = [Task({"scene": j.scene, "first_image": j.first_image, "n_images": j.n_images},
                   spec.seed, _scene_task, (spec, j)) for j in todo]  # fmt: skip
-    settings = {k: v for k, v in asdict(spec).items() if k not in ("out", "images")}
-    rows = run_tasks(tasks, where, spec.out / "scenes.jsonl",
-                     settings | {"versions": stack_versions()},
+    rows = run_tasks(tasks, where, spec.out / "scenes.jsonl", settings_of(spec, "out", "images"),
                      progress, resume=False)  # fmt: skip
     made = sum(r.get("images", 0) for r in rows)
     write_coco(spec.out)
