@@ -23,6 +23,7 @@ import os
 import socket
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -200,7 +201,7 @@ def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
-def _client(where: Where):
+def _start(where: Where):
     """A Dask client for `where` and the cluster it started (None for an existing one)."""
     import dask
     from distributed import Client, LocalCluster
@@ -220,12 +221,24 @@ def _client(where: Where):
     return Client(cluster), cluster
 
 
+@contextmanager
+def _dask_client(where: Where) -> Iterator:
+    """A client on `where`'s cluster with every worker set up; closed, with any cluster it
+    started, on the way out (Ctrl-C included)."""
+    client, cluster = _start(where)
+    try:
+        client.register_plugin(WorkerSetup(os.environ.get("MENAGERIE_ROOT")))
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def _on_dask(tasks: list[Task], where: Where) -> Iterator[tuple[Task, dict]]:
     from distributed import as_completed
 
-    client, cluster = _client(where)
-    try:
-        client.register_plugin(WorkerSetup(os.environ.get("MENAGERIE_ROOT")))
+    with _dask_client(where) as client:
         futures = {client.submit(_call, t.fn, t.args, pure=False): t for t in tasks}
         for f in as_completed(futures):
             t = futures[f]
@@ -234,10 +247,6 @@ def _on_dask(tasks: list[Task], where: Where) -> Iterator[tuple[Task, dict]]:
             else:
                 yield t, f.result()
             f.release()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _nothing(i: int) -> dict:
@@ -255,9 +264,7 @@ def scheduler_overhead(where: Where, tasks: int = 200) -> dict:
         raise ConfigError("workers", "the overhead is a cluster's: give --workers 2 or more, "
                           "--scheduler or --cluster")  # fmt: skip
     t0 = time.perf_counter()
-    client, cluster = _client(where)
-    try:
-        client.register_plugin(WorkerSetup(os.environ.get("MENAGERIE_ROOT")))
+    with _dask_client(where) as client:
         client.wait_for_workers(where.workers if where.cluster is None else 1)
         start_s = time.perf_counter() - t0
         workers = len(client.scheduler_info()["workers"])
@@ -266,10 +273,6 @@ def scheduler_overhead(where: Where, tasks: int = 200) -> dict:
         for f in as_completed(futures):
             f.result()
         per_task_s = (time.perf_counter() - t1) / tasks
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return {"workers": workers, "tasks": tasks, "start_seconds": round(start_s, 3),
             "ms_per_task": round(1e3 * per_task_s, 3)}  # fmt: skip
 
