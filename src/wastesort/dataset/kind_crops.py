@@ -48,7 +48,8 @@ class CropSpec:
                     )
 
 
-def jittered(box, mask: np.ndarray, rng: np.random.Generator):
+def jittered_box(box, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """A COCO box (x, y, w, h) shifted and scaled as a detector's is off, as x0, y0, x1, y1."""
     x, y, w, h = box
     side = max(w, h)
     cx, cy = (
@@ -57,11 +58,16 @@ def jittered(box, mask: np.ndarray, rng: np.random.Generator):
     )
     f = np.exp(rng.normal(0, BOX_SCALE))
     w, h = w * f, h * f
+    return cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
+
+
+def jittered(box, mask: np.ndarray, rng: np.random.Generator):
+    box = jittered_box(box, rng)
     k = int(rng.integers(-MASK_PX, MASK_PX + 1))
     if k:
         op = cv2.dilate if k > 0 else cv2.erode
         mask = op(mask, np.ones((2 * abs(k) + 1,) * 2, np.uint8))
-    return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2), mask
+    return box, mask
 
 
 def export(spec: CropSpec, progress=None) -> int:
