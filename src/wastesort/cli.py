@@ -12,13 +12,17 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np  # noqa: E402
 import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from wastesort.errors import ConfigError, WastesortError  # noqa: E402
-from wastesort.perceive.onnx_model import SHIPPED_DETECTOR, SHIPPED_KINDS_MODEL  # noqa: E402
+from wastesort.perceive.onnx_model import (  # noqa: E402
+    SHIPPED_DETECTOR,
+    SHIPPED_KINDS_MODEL,
+    SHIPPED_MATERIALS_MODEL,
+    SHIPPED_PHOTO_DETECTOR,
+)
 
 app = typer.Typer(
     add_completion=False,
@@ -211,6 +215,40 @@ def dataset(
         console.print(f"scene {r['scene']} failed: {r['error']}; rerun to render it again")
 
 
+@app.command("photo-set")
+@user_errors
+def photo_set(
+    images: Path = typer.Option(..., help="Real photos of one item each, a folder per material."),
+    out: Path = typer.Option(..., help="Dataset folder to write (the layout of `dataset`)."),
+    labels: Path | None = typer.Option(None, help="CSV of path,material instead of folders."),
+    split: list[str] = typer.Option(
+        [], help="SPLIT=FILE: the set's own split, the first word of each line a file name"
+        " (repeat for train, val, test); without it 80/10/10 by a hash of the name.",
+    ),
+    workers: int = typer.Option(2, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
+) -> None:
+    """A detection set from real photos of single items on a plain board, each item outlined
+    against the board (a pseudo-label); rerun to finish an interrupted run."""
+    from rich.progress import Progress
+
+    from wastesort.dataset.photo_set import read_split_lists, write_photo_set
+    from wastesort.dataset.photos import list_photos
+
+    photos = list_photos(images, labels)
+    splits = read_split_lists(split)
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
+    with Progress(console=console) as bar:
+        task = bar.add_task("outlining photos", total=len(photos))
+        result = write_photo_set(photos, out, splits, where, lambda n: bar.advance(task, n))
+    written = ", ".join(f"{n} {s}" for s, n in result.written.items())
+    console.print(f"{written} photos in {out}")
+    for why, n in sorted(result.left_out.items()):
+        console.print(f"left out, {why}: {n}")
+
+
 @app.command("kind-crops")
 @user_errors
 def kind_crops(
@@ -274,6 +312,37 @@ def train(
     )
 
 
+@app.command("train-materials")
+@user_errors
+def train_materials(
+    photos: list[Path] = typer.Option([], help="Photo set made by `photo-set` (repeat to pool)."),
+    renders: list[Path] = typer.Option([], help="Set made by `dataset` (repeat to pool)."),
+    out: Path = typer.Option(SHIPPED_MATERIALS_MODEL, help="ONNX file to write."),
+    epochs: int = typer.Option(8),
+    imgsz: int = typer.Option(160, help="Patch size (multiple of 32)."),
+    batch: int = typer.Option(32),
+    renders_per_set: int = typer.Option(1500, help="Most render items a split a set."),
+    seed: int = typer.Option(0),
+    hours: float | None = typer.Option(None, help="Cap on training wall time."),
+) -> None:
+    """Fine-tune the material classifier (EfficientNet-Lite0 from ImageNet weights, the train
+    extra) on real photos and renders, and export it to ONNX."""
+    from rich.progress import Progress
+
+    from wastesort.perceive.train_materials import MaterialTrainSpec, gather
+    from wastesort.perceive.train_materials import train_materials as run_training
+
+    spec = MaterialTrainSpec(tuple(photos), tuple(renders), out, imgsz, epochs, batch,
+                             renders_per_set=renders_per_set, seed=seed, hours=hours)  # fmt: skip
+    spec.validate()
+    with Progress(console=console) as bar:
+        task = bar.add_task("training", total=epochs * len(gather(spec, "train").labels))
+        r = run_training(spec, lambda n: bar.advance(task, n), lambda h: console.print(
+            f"epoch {h['epoch']}: val accuracy real {h['real']}, renders {h['renders']}"
+            f" ({h['seconds']:.0f} s)"))  # fmt: skip
+    console.print(f"{r.train_patches} patches, {r.epochs} epochs in {r.seconds:.0f} s → {r.onnx}")
+
+
 @app.command("eval-detector")
 @user_errors
 def eval_detector(
@@ -301,32 +370,64 @@ def eval_detector(
     )
 
 
+def materials_model(value: str) -> Path | None:
+    """--materials: a material classifier's ONNX file, or `kinds` for the kind's material."""
+    return None if value == "kinds" else Path(value)
+
+
+MATERIALS_HELP = (
+    "Material classifier ONNX that names each item's material (the one for real photos), or"
+    " 'kinds' for the material of the kind the kind classifier names."
+)
+# The options `detect` and `eval-materials` share, so the evaluation runs as `detect` does.
+PHOTO_DETECTOR_OPTION = typer.Option(
+    SHIPPED_PHOTO_DETECTOR, "--model", help="ONNX model (the one trained on with real photos)."
+)
+PHOTO_KINDS_OPTION = typer.Option(str(SHIPPED_KINDS_MODEL), "--kinds", help=KINDS_HELP)
+PHOTO_MATERIALS_OPTION = typer.Option(str(SHIPPED_MATERIALS_MODEL), "--materials",
+                                      help=MATERIALS_HELP)  # fmt: skip
+PHOTO_IMGSZ_OPTION = typer.Option(320, "--imgsz")
+JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object and nothing else.")
+
+
+def photo_detector(model: Path, imgsz: int, conf: float, kinds: str, materials: str):
+    from wastesort.perceive.detector import Detector
+
+    return Detector(model, imgsz=imgsz, conf=conf, kinds=kinds_model(kinds),
+                    materials=materials_model(materials))  # fmt: skip
+
+
 @app.command()
 @user_errors
 def detect(
     images: list[Path] = typer.Argument(..., help="JPEG or PNG images, any size."),
     out: Path | None = typer.Option(None, help="Folder for annotated copies."),
-    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX model."),
-    kinds: str = typer.Option(str(SHIPPED_KINDS_MODEL), help=KINDS_HELP),
+    model: Path = PHOTO_DETECTOR_OPTION,
+    kinds: str = PHOTO_KINDS_OPTION,
+    materials: str = PHOTO_MATERIALS_OPTION,
     conf: float = typer.Option(0.35, help="Least score of an item kept, as reported."),
-    imgsz: int = typer.Option(320),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+    imgsz: int = PHOTO_IMGSZ_OPTION,
+    as_json: bool = JSON_OPTION,
 ) -> None:
-    """Find garbage in your own photos: kind, material, bin, score and box of each item."""
+    """Find garbage in your own photos: kind, material, bin, score and box of each item. A photo
+    that cannot be read gives one line naming it; the others are still looked at."""
     import imageio.v3 as iio
 
+    from wastesort.dataset.photos import read_photo
     from wastesort.perceive.annotate import draw_detections
-    from wastesort.perceive.detector import Detector
 
-    detector = Detector(model, imgsz=imgsz, conf=conf, kinds=kinds_model(kinds))
+    detector = photo_detector(model, imgsz, conf, kinds, materials)
     report = []
     for path in images:
-        try:
-            rgb = iio.imread(path)
-        except (OSError, ValueError) as e:
-            raise WastesortError(f"{path}: not a readable image ({e})") from None
-        rgb = np.dstack([rgb] * 3) if rgb.ndim == 2 else rgb[..., :3]
-        (found,) = detector.detect([rgb.astype(np.uint8)])
+        read = read_photo(path)
+        if read.rgb is None or read.note:
+            verb = "left out" if read.rgb is None else "read"
+            print(f"wastesort: {path}: {read.problem or read.note}; {verb}", file=sys.stderr)
+        if read.rgb is None:
+            report.append({"path": str(path), "error": read.problem, "detections": []})
+            continue
+        rgb = read.rgb
+        (found,) = detector.detect([rgb])
         # With a kind classifier the reported score is lower than the one candidates pass
         # (`Detector` docs); the threshold a user sets is on what they are shown.
         found = [d for d in found if d.score >= conf]
@@ -354,6 +455,49 @@ def detect(
     for r in report:
         kinds = ", ".join(f"{d['kind']} ({d['bin']}, {d['score']:.2f})" for d in r["detections"])
         console.print(f"{r['path']}: {kinds or 'nothing found'}")
+
+
+@app.command("eval-materials")
+@user_errors
+def eval_materials(
+    images: Path = typer.Option(..., help="Real photos, a folder per material (or see --labels)."),
+    labels: Path | None = typer.Option(None, help="CSV of path,material instead of folders."),
+    out: Path | None = typer.Option(None, help="Folder for summary.json, photos.jsonl and"
+                                    " confusion.png."),  # fmt: skip
+    model: Path = PHOTO_DETECTOR_OPTION,
+    kinds: str = PHOTO_KINDS_OPTION,
+    materials: str = PHOTO_MATERIALS_OPTION,
+    conf: float = typer.Option(0.35, help="Least score of an item found, as `detect` shows."),
+    imgsz: int = PHOTO_IMGSZ_OPTION,
+    as_json: bool = JSON_OPTION,
+) -> None:
+    """How the runtime does on real photos of single items, exactly as `detect` runs: the share
+    in which an item is found, the top detection's material accuracy, per class, confusion."""
+    from wastesort.bench.materials import evaluate_photo, summarise, write_outcomes
+    from wastesort.dataset.photos import list_photos
+
+    photos = list_photos(images, labels)
+    detector = photo_detector(model, imgsz, conf, kinds, materials)
+    outcomes = []
+
+    def job(advance):
+        for photo in photos:
+            o = evaluate_photo(detector, photo, conf)
+            if o.problem or o.note:
+                verb = "left out" if o.problem else "read"
+                print(f"wastesort: {o.path}: {o.problem or o.note}; {verb}", file=sys.stderr)
+            outcomes.append(o)
+            advance(1)
+
+    with_bar("photos", len(photos), job)
+    summary = summarise(outcomes)
+    if out is not None:
+        write_outcomes(outcomes, summary, out)
+    report(summary, as_json, f"materials on {images} ({summary['images']} photos)",
+           skip=("confusion", "per_class"))  # fmt: skip
+    if not as_json:
+        for m, c in summary["per_class"].items():
+            console.print(f"{m}: {c['right']} of {c['photos']} right, {c['found']} found")
 
 
 @app.command("taco-convert")

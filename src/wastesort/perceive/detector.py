@@ -27,13 +27,14 @@ import numpy as np
 from wastesort.errors import ConfigError
 from wastesort.perceive.kind_classifier import KindClassifier
 from wastesort.perceive.mask_refine import refine_mask
+from wastesort.perceive.material_classifier import MATERIALS, MaterialClassifier
 from wastesort.perceive.onnx_model import (
     SHIPPED_DETECTOR,
     SHIPPED_KINDS_MODEL,
     class_names,
     open_session,
 )
-from wastesort.world.taxonomy import KINDS, Bin, Material, bin_of, material_of
+from wastesort.world.taxonomy import KINDS, MATERIAL_BIN, Bin, Material, bin_of, material_of
 
 STRIDE = 32
 # An item the classifier is unsure of is more often misnamed than one the detector is unsure of
@@ -178,6 +179,7 @@ class Detector:
         refine_masks: bool = True,
         multi_label: bool = False,
         only_kinds: tuple[str, ...] | None = None,
+        materials: Path | None = None,
     ):
         """`kinds`: a kind classifier's ONNX file to name the items, or None for the detector's
         own classes. `only_kinds`: name every item one of these (a station whose bins take
@@ -187,13 +189,17 @@ class Detector:
         every other kind whose score passes `conf`, as Ultralytics' validator scores a box
         under every class that passes (its `multi_label`): the metrics' protocol, where a
         station takes one kind an item. `model` None: the shipped detector, where this
-        process's install has it (a worker on another machine has it at its own path)."""
+        process's install has it (a worker on another machine has it at its own path).
+        `materials`: a material classifier's ONNX file (`material_classifier`) that names each
+        item's material in place of its kind's, for photos unlike our renders; its kind is
+        then the kind classifier's likeliest of that material."""
         model = SHIPPED_DETECTOR if model is None else model
         self.session, meta = open_session(model, threads)
         self.names = class_names(model, meta)
         self.imgsz, self.conf, self.iou = imgsz, conf, iou
         self.input = self.session.get_inputs()[0].name
         self.kinds = KindClassifier(kinds, threads) if kinds is not None else None
+        self.materials = MaterialClassifier(materials, threads) if materials is not None else None
         self.refine_masks = refine_masks
         self.multi_label = multi_label
         # Masks over the classifier's kinds and the detector's own classes; None: any kind.
@@ -237,7 +243,8 @@ class Detector:
             lb = Letterbox(lb.scale, (ph, pw), lb.shape_orig)
             boxes, scores, cls, coeffs = decode(
                 out0[i], len(self.names), self.conf, self.iou,
-                agnostic=self.kinds is not None, class_mask=self.class_mask,
+                agnostic=self.kinds is not None or self.materials is not None,
+                class_mask=self.class_mask,
             )  # fmt: skip
             masks = instance_masks(coeffs, protos[i], boxes, lb)
             H, W = lb.shape_orig
@@ -247,6 +254,8 @@ class Detector:
             found.append(
                 (boxes, masks, np.arange(len(boxes)), scores, cls, np.zeros(len(boxes), bool))
             )
+        if self.materials is not None:
+            return self._named_by_materials(images, found)
         names = self.names
         if self.kinds is not None:
             found, names = self._named_by_classifier(images, found), list(KINDS)
@@ -297,3 +306,39 @@ class Detector:
             keep = (rank == 0) | (s >= self.conf)
             out.append((boxes, masks, item[keep], s[keep], cls[keep], rank[keep] > 0))
         return out
+
+    def _named_by_materials(self, images, found) -> list[list[Detection]]:
+        """Each item's material from the material classifier, one batch for all images; its
+        score the detector's times the material's probability to KIND_CONFIDENCE_POWER, as a
+        kind's is. Its kind: the kind classifier's likeliest of that material (or the
+        detector's own), "other" for a material no kind is made of."""
+        patches = [self.materials.patches(im, f[0]) for im, f in zip(images, found)]
+        p_all = self.materials.probabilities(np.concatenate(patches))
+        k_all = None
+        if self.kinds is not None:
+            kp = [self.kinds.patches(im, f[0], f[1]) for im, f in zip(images, found)]
+            k_all = self.kinds.probabilities(np.concatenate(kp))
+        kind_material = np.array([[material_of(k) == m for k in KINDS] for m in MATERIALS])
+        results, start = [], 0
+        for boxes, masks, _, scores, cls, _ in found:
+            dets = []
+            for j in range(len(boxes)):
+                p = p_all[start + j]
+                m = int(np.argmax(p))
+                material = MATERIALS[m]
+                if not kind_material[m].any():
+                    kind = "other"
+                elif k_all is not None:
+                    kind = KINDS[int(np.argmax(np.where(kind_material[m], k_all[start + j], -1)))]
+                else:
+                    own = self.names[int(cls[j])]
+                    kind = own if material_of(own) == material else KINDS[
+                        int(np.argmax(kind_material[m]))]  # fmt: skip
+                dets.append(
+                    Detection(kind, material, MATERIAL_BIN[material],
+                              float(scores[j] * p[m] ** KIND_CONFIDENCE_POWER),
+                              tuple(float(v) for v in boxes[j]), masks[j])  # fmt: skip
+                )
+            start += len(boxes)
+            results.append(sorted(dets, key=lambda d: -d.score))
+        return results

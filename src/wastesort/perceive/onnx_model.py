@@ -11,6 +11,11 @@ from wastesort.world.taxonomy import KINDS
 MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
 SHIPPED_DETECTOR = MODELS_DIR / "garbagenet-yolo11n-seg-320.onnx"
 SHIPPED_KINDS_MODEL = MODELS_DIR / "garbagenet-kinds-cls-64.onnx"
+SHIPPED_MATERIALS_MODEL = MODELS_DIR / "materials-efficientnet-lite0-160.onnx"
+# The detector trained on from the shipped one with real photos: it finds items in photos that
+# the renders' detector misses, and is behind it on renders (models/MODEL_CARD.md), so the
+# stations keep the other.
+SHIPPED_PHOTO_DETECTOR = MODELS_DIR / "garbagenet-photos-yolo11n-seg-320.onnx"
 
 
 def open_session(model: Path, threads: int):
