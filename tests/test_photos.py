@@ -122,6 +122,8 @@ def test_the_board_outline_finds_the_item_under_uneven_light(seed):
     mask = board_item_mask(rgb)
     iou = (mask & truth).sum() / (mask | truth).sum()
     assert iou > 0.9, iou
+    board_item_mask(board_photo(seed + 7)[0])  # another photo's GrabCut in between
+    assert (board_item_mask(rgb) == mask).all(), "the outline depends on what ran before"
 
 
 def test_a_bare_board_has_no_item():
