@@ -23,7 +23,13 @@ import cv2
 import imageio.v3 as iio
 import numpy as np
 
-from wastesort.dataset.formats import SPLITS, image_annotations, write_coco, write_data_yaml
+from wastesort.dataset.formats import (
+    SPLITS,
+    image_annotations,
+    split_of,
+    write_coco,
+    write_data_yaml,
+)
 from wastesort.dataset.photos import Photo, read_photo
 from wastesort.errors import WastesortError
 from wastesort.tasks import Task, Where, run_tasks
@@ -110,8 +116,7 @@ def board_item_mask(rgb: np.ndarray) -> np.ndarray | None:
 
 def split_by_name(name: str) -> str:
     """80/10/10 by a hash of the file name, for a set that brings no split of its own."""
-    r = zlib.crc32(name.encode()) % 10
-    return "train" if r < 8 else "val" if r == 8 else "test"
+    return split_of(zlib.crc32(name.encode()))
 
 
 def _photo_task(photo: Photo, split: str, out: Path) -> dict:
