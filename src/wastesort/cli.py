@@ -390,6 +390,13 @@ PHOTO_IMGSZ_OPTION = typer.Option(320, "--imgsz")
 JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object and nothing else.")
 
 
+def say_photo_problem(path, problem: str | None, note: str | None) -> None:
+    """One stderr line for a photo left out (`problem`) or read with a change (`note`)."""
+    if problem or note:
+        verb = "left out" if problem else "read"
+        print(f"wastesort: {path}: {problem or note}; {verb}", file=sys.stderr)
+
+
 def photo_detector(model: Path, imgsz: int, conf: float, kinds: str, materials: str):
     from wastesort.perceive.detector import Detector
 
@@ -420,9 +427,7 @@ def detect(
     report = []
     for path in images:
         read = read_photo(path)
-        if read.rgb is None or read.note:
-            verb = "left out" if read.rgb is None else "read"
-            print(f"wastesort: {path}: {read.problem or read.note}; {verb}", file=sys.stderr)
+        say_photo_problem(path, read.problem, read.note)
         if read.rgb is None:
             report.append({"path": str(path), "error": read.problem, "detections": []})
             continue
@@ -483,9 +488,7 @@ def eval_materials(
     def job(advance):
         for photo in photos:
             o = evaluate_photo(detector, photo, conf)
-            if o.problem or o.note:
-                verb = "left out" if o.problem else "read"
-                print(f"wastesort: {o.path}: {o.problem or o.note}; {verb}", file=sys.stderr)
+            say_photo_problem(o.path, o.problem, o.note)
             outcomes.append(o)
             advance(1)
 
