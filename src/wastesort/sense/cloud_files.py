@@ -1,7 +1,8 @@
-"""Point clouds from files a real depth camera's tools write: PCD (ASCII or binary), PLY, NPY.
+"""Point clouds from files a real depth camera's tools write: PCD (ASCII, binary or LZF
+binary_compressed, as PCL saves by default), PLY, NPY.
 
-Only x, y, z are read. PCD's `binary_compressed` (LZF) is refused with a message saying how to
-convert it, rather than read wrongly.
+`load_cloud` reads x, y, z; `load_pcd_fields` every field of a PCD, such as the per-point
+`label` of a segmentation data set.
 """
 
 from __future__ import annotations
@@ -44,6 +45,23 @@ def load_cloud(path: Path) -> np.ndarray:
 
 
 def _load_pcd(path: Path) -> np.ndarray:
+    fields = load_pcd_fields(path)
+    return np.stack([fields["x"], fields["y"], fields["z"]], 1).astype(float)
+
+
+def load_pcd_fields(path: Path) -> dict[str, np.ndarray]:
+    """Every field of a PCD file, one array per field (a field with COUNT > 1 as (N, COUNT))."""
+    if not Path(path).is_file():
+        raise WastesortError(f"{path}: no such file")
+    try:
+        return _pcd_fields(Path(path))
+    except WastesortError:
+        raise
+    except Exception as e:
+        raise WastesortError(f"{path}: cannot read ({type(e).__name__}: {e})") from None
+
+
+def _pcd_fields(path: Path) -> dict[str, np.ndarray]:
     raw = path.read_bytes()
     header: dict[str, list[str]] = {}
     offset = 0
@@ -63,33 +81,54 @@ def _load_pcd(path: Path) -> np.ndarray:
         counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
         n = int(header["POINTS"][0]) if "POINTS" in header else int(header["WIDTH"][0])
         data = header["DATA"][0].lower()
+        columns = [
+            (f, np.dtype(_PCD_TYPES[(t.upper(), s)]), k)
+            for f, s, t, k in zip(fields, sizes, types, counts, strict=True)
+        ]
     except (KeyError, IndexError, ValueError) as e:
         raise WastesortError(f"{path}: PCD header incomplete ({e})") from None
     missing = [a for a in "xyz" if a not in fields]
     if missing:
         raise WastesortError(f"{path}: PCD has no field {missing[0]!r}")
     if data == "ascii":
-        rows = np.loadtxt(raw[offset:].decode("ascii").splitlines(), ndmin=2)
-        cols, c = {}, 0
-        for f, k in zip(fields, counts):
-            cols[f] = c
-            c += k
-        return rows[:n, [cols["x"], cols["y"], cols["z"]]].astype(float)
+        rows = np.loadtxt(raw[offset:].decode("ascii").splitlines(), ndmin=2)[:n]
+        at = np.cumsum([0] + counts)
+        return {
+            f: rows[:, a : a + k].astype(dt).squeeze(1) if k == 1 else rows[:, a : a + k]
+            for (f, dt, k), a in zip(columns, at)
+        }
     if data == "binary":
-        dtype = np.dtype(
-            [
-                (f, _PCD_TYPES[(t.upper(), s)], (k,)) if k > 1 else (f, _PCD_TYPES[(t.upper(), s)])
-                for f, s, t, k in zip(fields, sizes, types, counts)
-            ]
-        )
+        dtype = np.dtype([(f, dt, (k,)) if k > 1 else (f, dt) for f, dt, k in columns])
         if len(raw) - offset < n * dtype.itemsize:
             raise WastesortError(f"{path}: PCD data shorter than its {n} points")
         rec = np.frombuffer(raw, dtype, count=n, offset=offset)
-        return np.stack([rec["x"], rec["y"], rec["z"]], 1).astype(float)
-    raise WastesortError(
-        f"{path}: PCD data '{data}' not supported; save it as ascii or binary "
-        "(e.g. pcl_convert_pcd_ascii_binary in.pcd out.pcd 1)"
-    )
+        return {f: np.array(rec[f]) for f, _, _ in columns}
+    if data == "binary_compressed":
+        return _binary_compressed(path, raw[offset:], columns, n)
+    raise WastesortError(f"{path}: PCD data '{data}' not supported; use ascii or binary")
+
+
+def _binary_compressed(path: Path, body: bytes, columns, n: int) -> dict[str, np.ndarray]:
+    """PCL's binary_compressed: two uint32 sizes (compressed, uncompressed), then LZF data that
+    holds each field's values for all points together, field after field."""
+    import lzf
+
+    sizes = np.frombuffer(body[:8], "<u4") if len(body) >= 8 else ()
+    expected = n * sum(dt.itemsize * k for _, dt, k in columns)
+    if len(sizes) < 2 or sizes[0] > len(body) - 8 or sizes[1] != expected:
+        raise WastesortError(f"{path}: PCD binary_compressed data is cut short or inconsistent")
+    try:
+        flat = lzf.decompress(body[8 : 8 + int(sizes[0])], int(sizes[1]))
+    except Exception as e:  # lzf raises ValueError on corrupt input
+        raise WastesortError(f"{path}: PCD binary_compressed data is corrupt ({e})") from None
+    if flat is None or len(flat) != expected:
+        raise WastesortError(f"{path}: PCD binary_compressed data is corrupt")
+    out, at = {}, 0
+    for f, dt, k in columns:
+        a = np.frombuffer(flat, dt, count=n * k, offset=at)
+        out[f] = a.reshape(n, k) if k > 1 else a.copy()
+        at += n * k * dt.itemsize
+    return out
 
 
 def save_pcd(path: Path, p: np.ndarray, binary: bool = True) -> None:
