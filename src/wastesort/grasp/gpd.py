@@ -11,6 +11,9 @@
        y along the closing axis b, push the hand along its approach until it would collide
        (solved in closed form for all placements at once, `push_depths`), back off one step;
        keep it if the closing region holds points
+       on an object wider than the stroke, for a sample on a wall (its normal near level), also
+       the frame turned to come down over the wall and close across it (`wall_frames`); its
+       hands are kept only where both pads meet faces square on (`pads_meet_faces`)
     5. keep hands whose approach is within Θ of the allowed direction (top-down ± 30° here)
     6. score each hand and rank; seen from one camera, hands with an open pad in the space
        hidden behind the object go after the rest (`hidden.py`)
@@ -22,7 +25,7 @@ grasp outcomes (`models/grasp_scorer.json`, see `scorer.py`) when it ships, else
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -38,11 +41,12 @@ from .candidate import (
     deviation_deg,
     footprint,
     grasp_frame,
+    hand_collides,
     no_grasp,
 )
 from .hand import HandGeometry
 from .hidden import clear_first, hidden_behind
-from .scorer import load_weights, score
+from .scorer import FEATURES, load_weights, score
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,43 @@ def top_centre_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndar
     c = p.mean(0)
     e1, e2, up = support.basis().T
     return c + up * float(((p - c) @ up).max()), np.stack([up, e1, e2], 1)  # b = a × n
+
+
+def wall_frames(frames: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """For frames on walls (their normal near level): the frame turned about the wall's level
+    tangent until its normal is the support's `up`, its closing axis b the wall's own normal.
+    Every hand turned from a wall's frame about its curvature axis stays level, outside Θ; from
+    this one the hand comes down over the wall and closes across it: a cup's or a bucket's rim,
+    a tray's side, a handle, the local grasps GPD finds on objects wider than the stroke."""
+    level = frames[:, :, 0] - (frames[:, :, 0] @ up)[:, None] * up
+    level /= np.linalg.norm(level, axis=1, keepdims=True)
+    ups = np.broadcast_to(up, level.shape)
+    return np.stack([ups, level, np.cross(ups, level)], -1)  # n × b = a, as local_frames'
+
+
+CONTACT_BAND_M = 0.004  # the points this far from the closing region's ends meet the pads
+CONTACT_CONE_DEG = 35.0  # friction cone (μ ≈ 0.5) and the normals' scatter on a real cloud
+
+
+def pads_meet_faces(X: np.ndarray, p: np.ndarray, n: np.ndarray, hand: HandGeometry) -> np.ndarray:
+    """(H,): whether, for each hand, the points where each pad first touches the object face
+    that pad, their normals within CONTACT_CONE_DEG of the closing axis (either sign: a wall
+    seen from one side shows a single face between the pads). A hand over the edge or the
+    corner of something wider than the stroke closes on a face that slopes away from a pad, and
+    the squeeze wedges the object out of the hand; a hand across a rim or a wall does not."""
+    keep = np.zeros(len(X), bool)
+    cos_cone = np.cos(np.radians(CONTACT_CONE_DEG))
+    for k, X_WG in enumerate(X):
+        q = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
+        reach = hand.pad_reach(hand.max_stroke)
+        inside = hand.in_pad_band(q) & (np.abs(q[:, 0]) < hand.max_stroke / 2) & (q[:, 2] < reach)
+        if inside.sum() < 3:
+            continue
+        x = q[inside, 0]
+        across = np.abs(n[inside] @ X_WG[:3, 0])
+        ends = (x > x.max() - CONTACT_BAND_M, x < x.min() + CONTACT_BAND_M)
+        keep[k] = all(np.median(across[e]) > cos_cone for e in ends)
+    return keep
 
 
 # Hands down the ranking checked for a pad in hidden space, per grasp returned.
@@ -266,6 +307,47 @@ def candidate_hands(
     return X, feats[k, j]
 
 
+def features_at(
+    X: np.ndarray, p: np.ndarray, n: np.ndarray, hand: HandGeometry, c: GraspConstraints
+) -> np.ndarray:
+    """The scorer's features (H, 9) of hands at the poses X (H, 4, 4) on the object's points
+    `p` (normals `n`): what step 6 sees, for a grasp any planner chose. A hand with fewer than
+    five points between its pads gets the features of an empty one."""
+    width = hand.max_stroke - 0.005
+    h, i, p_G = hand_points(p, X, hand)
+    feats = np.zeros((len(X), len(FEATURES)))
+    feats[:, -1] = 1.0
+    if not len(h):
+        return feats
+    mine, starts = np.unique(h, return_index=True)
+    n_x = np.einsum("kj,kj->k", n[i], X[h, :3, 0])
+    tilt = deviation_deg(X[mine, :3, 2], c) / c.max_deviation_deg
+    p_GO = np.einsum("hj,hji->hi", p.mean(0) - X[mine, :3, 3], X[mine, :3, :3])
+    f, held = hand_features(p_G, n_x, starts, np.zeros((len(mine), 1, 3)), width, hand, tilt, p_GO)
+    feats[mine[held[:, 0]]] = f[held[:, 0], 0]
+    return feats
+
+
+def rescored(
+    grasps: list[Grasp],
+    p_W: np.ndarray,
+    hand: HandGeometry,
+    c: GraspConstraints,
+    weights: np.ndarray | None = None,
+) -> list[Grasp]:
+    """Any planner's grasps scored by step 6's model, best first: one probability of success
+    for every grasp, comparable across objects and planners (a planner's own score is a rank:
+    the 2D centre pick gives each object's first grasp 1.0)."""
+    if not grasps:
+        return []
+    p = voxel_down(clean_cloud(p_W)[0], 0.004)
+    n = outward_normals(p, None if c.support is None else c.support.n)
+    feats = features_at(np.stack([g.X_WG for g in grasps]), p, n, hand, c)
+    probs = score(feats, load_weights() if weights is None else weights)
+    out = [replace(g, score=float(s), features=f) for g, s, f in zip(grasps, probs, feats)]
+    return sorted(out, key=lambda g: -g.score)
+
+
 def plan_gpd(
     p_W: np.ndarray,
     hand: HandGeometry,
@@ -281,14 +363,12 @@ def plan_gpd(
     p_W, why = clean_cloud(p_W)
     if why:
         return no_grasp(why)
-    if constraints.support is not None:
-        # Wider than the open gap across every heading seen from above, the object leaves a
-        # top-down hand only a corner or an edge to pinch, and the squeeze wedges it out.
-        narrowest = footprint(p_W, constraints.support)[1][0][0]
-        if narrowest > hand.max_stroke:
-            return no_grasp(
-                f"object wider than the stroke ({narrowest:.3f} > {hand.max_stroke:.3f} m)"
-            )
+    # Wider than the open gap across every heading seen from above, the object can only be
+    # held by a part of it: a rim, a wall, a handle.
+    narrowest = (
+        footprint(p_W, constraints.support)[1][0][0] if constraints.support is not None else 0.0
+    )
+    wide = narrowest > hand.max_stroke
     rng = rng or np.random.default_rng(0)
     p = voxel_down(p_W, 0.004)  # step 1
     if len(p) < 10:
@@ -302,23 +382,63 @@ def plan_gpd(
         frames = np.concatenate([frames, across_object_frames(frames[flat], p)])
         samples = np.concatenate([samples, samples[flat]])
     if constraints.support is not None:
+        up = constraints.support.n
+        level = np.abs(frames[:, :, 0] @ up) < np.sin(np.radians(constraints.max_deviation_deg))
+        wall = level & wide  # an object the hand spans is held across the whole of it
         top, F_top = top_centre_frame(p, constraints.support)
-        frames = np.concatenate([frames, across_object_frames(F_top[None], p)])
-        samples = np.concatenate([samples, top[None]])
+        frames = np.concatenate(
+            [frames, wall_frames(frames[wall], up), across_object_frames(F_top[None], p)]
+        )
+        samples = np.concatenate([samples, samples[wall], top[None]])
     X, feats = candidate_hands(p, n, frames, samples, hand, constraints, settings)
+    if wide and len(X):
+        keep = pads_meet_faces(X, p, n, hand)
+        if not keep.any():
+            return no_grasp(
+                f"object wider than the stroke ({narrowest:.3f} > {hand.max_stroke:.3f} m) "
+                "with no rim, wall or handle the pads meet face on",
+                len(X),
+            )
+        X, feats = X[keep], feats[keep]
     if not len(X):
         return no_grasp("no collision-free hand holds points in its closing region")
     probs = score(feats, weights)
-    order = np.argsort(-probs)
+    order = distinct(np.argsort(-probs), X)
     if constraints.viewpoint_W is not None:
         hidden = hidden_behind(p, constraints.viewpoint_W, constraints.support)
         keep = constraints.max_grasps
         order = clear_first(order, X, hidden, hand, keep, LOOK_PER_GRASP * keep)
     order = order[: constraints.max_grasps]
+    if wide:
+        X = X.copy()
+        X[order] = [centred(X[i], p, hand, constraints) for i in order]
     grasps = [
         Grasp(X[i], _closing_width(X[i], p, hand), float(probs[i]), "gpd", feats[i]) for i in order
     ]
     return GraspPlan(grasps, None, len(X))
+
+
+def distinct(order: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """`order` without the hands that repeat a better one's pose (to a millimetre and 0.01 of
+    each axis): a sample drawn twice, or on a flat wall, gives the same hand more than once."""
+    key = np.c_[np.round(X[order, :3, 3], 3), np.round(X[order, :3, :3].reshape(-1, 9), 2)]
+    _, first = np.unique(key, axis=0, return_index=True)
+    return order[np.sort(first)]
+
+
+def centred(X_WG: np.ndarray, p: np.ndarray, hand: HandGeometry, c: GraspConstraints) -> np.ndarray:
+    """The hand slid along its closing axis to the middle of the points between its pads, so
+    that both pads meet a rim or a wall at once rather than one pushing it across the gap; the
+    hand as it was where the slid one would collide."""
+    q = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
+    inside = hand.in_pad_band(q) & (np.abs(q[:, 0]) < hand.max_stroke / 2)
+    inside &= q[:, 2] < hand.pad_reach(hand.max_stroke)
+    if not inside.any():
+        return X_WG
+    x = q[inside, 0]
+    X = X_WG.copy()
+    X[:3, 3] += X_WG[:3, 0] * (x.max() + x.min()) / 2
+    return X_WG if hand_collides(X, float(np.ptp(x)), c.with_obstacles(p), hand, c) else X
 
 
 def _closing_width(X_WG: np.ndarray, p: np.ndarray, hand: HandGeometry) -> float:

@@ -64,6 +64,15 @@ def roc_auc(score: np.ndarray, y: np.ndarray) -> float:
     return float(greater + 0.5 * ties)
 
 
+def calibration_error(prob: np.ndarray, y: np.ndarray, bins: int = 10) -> float:
+    """Expected calibration error: over bins of predicted probability, the gap between the mean
+    prediction and the share that succeeded, weighted by the bin's rows. 0 is calibrated."""
+    which = np.minimum((prob * bins).astype(int), bins - 1)
+    gaps = [abs(prob[which == b].mean() - y[which == b].mean()) * (which == b).sum()
+            for b in range(bins) if (which == b).any()]  # fmt: skip
+    return float(sum(gaps) / len(y))
+
+
 def cross_validate(X: np.ndarray, y: np.ndarray, folds: int = 5, seed: int = 0) -> dict:
     idx = np.random.default_rng(seed).permutation(len(y))
     scores = np.empty(len(y))
@@ -77,6 +86,8 @@ def cross_validate(X: np.ndarray, y: np.ndarray, folds: int = 5, seed: int = 0) 
         "auc_fitted_cv": round(roc_auc(scores, y), 4),
         "auc_prior": round(roc_auc(prior, y), 4),
         "accuracy_fitted_cv": round(float(((scores > 0) == y).mean()), 4),
+        # Scores are probabilities: of the hands scored p, about p held.
+        "calibration_error_fitted_cv": round(calibration_error(1 / (1 + np.exp(-scores)), y), 4),
         "base_rate": round(float(y.mean()), 4),
     }
 
