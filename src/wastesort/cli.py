@@ -827,6 +827,11 @@ def bench_grasp(
     masks: str = typer.Option("truth", help="truth (the simulator's) | model (the detector's)"),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector, with --masks model."),
     force: float = typer.Option(20.0, help="Grip force the pads hold, N."),
+    objects: str = typer.Option(
+        "items",
+        help="items (the station's waste) | props (one mug, bucket or open box a trial, in turn:"
+        " wider than the stroke, to be taken by a rim, a wall or a handle)",
+    ),
     out: Path | None = typer.Option(
         None, help="JSONL of every trial, appended as each finishes; a rerun resumes."
     ),
@@ -842,7 +847,7 @@ def bench_grasp(
     """
     from wastesort.bench.grasp import GraspBench, run
 
-    cfgs = [GraspBench(m, station, trials, seed, masks, force) for m in method]
+    cfgs = [GraspBench(m, station, trials, seed, masks, force, objects=objects) for m in method]
     for cfg in cfgs:
         cfg.validate()
     where = where_to_run(workers, scheduler, cluster, cluster_config)
@@ -856,7 +861,7 @@ def bench_grasp(
         print(json.dumps(results[0] if len(results) == 1 else {"runs": results}))
         return
     for r in results:
-        report(r, False, f"{r['method']} grasps on {station} ({trials} trials)")
+        report(r, False, f"{r['method']} grasps on {station}, {objects} ({trials} trials)")
 
 
 @bench_app.command("toss")

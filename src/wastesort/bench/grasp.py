@@ -1,10 +1,11 @@
 """Grasp benchmark: plan on what the cameras see, then pick it up with the simulated arm.
 
-A trial builds the station with a new seed, perceives (detector or the simulator's masks), takes
-the object in full view nearest the robot (the next, where the planner finds no hand on it), plans
-with the chosen method, and runs the pick: pre-grasp, straight approach, close and hold the grip
-force, lift 10 cm, hold 2 s. Success: the pads still hold that item. Rates carry a 95 % Wilson
-interval, so a few trials are not over-read.
+A trial builds the station with a new seed (with `objects="props"`, with one prop alone, wider
+than the stroke: a mug, a bucket or an open box in turn), perceives (detector or the simulator's
+masks), takes the object in full view nearest the robot (the next, where the planner finds no
+hand on it), plans with the chosen method, and runs the pick: pre-grasp, straight approach,
+close and hold the grip force, lift 10 cm, hold 2 s. Success: the pads still hold that item.
+Rates carry a 95 % Wilson interval, so a few trials are not over-read.
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ from wastesort.stations.stage import settle
 from wastesort.tasks import Task, Where, read_rows, run_tasks, settings_of, succeeded
 from wastesort.world.config_file import station_layout
 from wastesort.world.spawn import drop_items
+from wastesort.world.taxonomy import PROPS
 
 GRASP_STATIONS = ("pedestals", "conveyor")
+OBJECTS = ("items", "props")  # the stations' waste items, or one prop a trial (world/props.py)
 HEAP_MAX_ITEMS = 8  # the conveyor trials drop 1 to this many items in a heap under the arm
 HAND_REACH_M = 0.06  # the open 2F-85's outer half-width (51 mm) and a margin
 
@@ -53,6 +56,7 @@ class GraspBench:
     # lift's 1.5 m/s², twice over: GarbageNet's 3 N suits its Panda and light garbage.
     force_n: float = 20.0
     tries: int = 5  # ranked grasps tried in turn while the arm cannot reach them
+    objects: str = "items"
 
     def validate(self) -> None:
         if self.method not in PLANNERS:
@@ -67,6 +71,8 @@ class GraspBench:
             raise ConfigError("masks", "must be model or truth")
         if not self.force_n > 0:
             raise ConfigError("force_n", f"must be > 0, got {self.force_n}")
+        if self.objects not in OBJECTS:
+            raise ConfigError("objects", f"must be {' or '.join(OBJECTS)}, got {self.objects!r}")
 
 
 def wilson95(k: int, n: int) -> tuple[float, float]:
@@ -102,12 +108,43 @@ def build_heap(seed: int, items: int | None = None):
     st = stations.build("conveyor", layout, seed)
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, HEAP_MAX_ITEMS + 1)) if items is None else items
-    # Downstream of the waiting gripper: under it the arm would hide the heap from the camera.
-    centre = st.drive.state.X_WG(st.scene.data)[:2, 3] + [0.3, 0.05]
+    centre = heap_centre(st)
     spread = rng.uniform(0.03, 0.15)
     xy = centre + rng.uniform(-spread, spread, (n, 2))
     xy[:, 1] = np.clip(xy[:, 1], st.belt.y_center - 0.18, st.belt.y_center + 0.18)
     drop_items(st.scene, rng, list(rng.permutation(len(st.scene.items))[:n]), xy, st.belt.top_z)
+    return st
+
+
+def heap_centre(st) -> np.ndarray:
+    """(x, y) in W where the conveyor trials' heaps lie: downstream of the waiting gripper, as
+    under it the arm would hide them from the camera."""
+    return st.drive.state.X_WG(st.scene.data)[:2, 3] + [0.3, 0.05]
+
+
+def build_prop_stand(station: str, seed: int, prop: str):
+    """The station with `prop` alone, upright with a random yaw (a mug or a bucket is put down
+    open top up) where the trials' target stands: on one pedestal before the arm, or where the
+    heaps lie on the stopped belt. The world places it; the robot still has to see it."""
+    if station == "conveyor":
+        layout = station_layout(
+            "conveyor", belt_speed=0.0, feed_rate=0.0, items_on_belt=0, items=1, kinds=(prop,)
+        )
+        st = stations.build("conveyor", layout, seed)
+        ext = st.scene.items[0].extents
+        room = max(layout.belt_width / 2 - np.hypot(ext[0], ext[1]) / 2 - 0.01, 0.0)
+        xy = heap_centre(st)
+        xy[1] = np.clip(xy[1], st.belt.y_center - room, st.belt.y_center + room)
+        p_W = np.r_[xy, st.belt.top_z]
+    else:
+        layout = station_layout("pedestals", pedestal_y=(0.0,), kinds=(prop,))
+        st = stations.build("pedestals", layout, seed)
+        p_W = st.pedestal_tops_W[0]
+    sc = st.scene  # the prop is its only item, 0: its body frame is at its box's centre
+    yaw = np.random.default_rng([seed, 3]).uniform(-np.pi, np.pi)
+    p_WO = p_W + [0, 0, sc.items[0].extents[2] / 2 + 0.005]
+    sc.set_item_pose(0, p_WO, [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+    sc.model.body_gravcomp[sc.item_body[0]] = 0.0
     return st
 
 
@@ -116,7 +153,9 @@ def scene(
 ) -> Scene:
     """Trial `index`'s settled scene and what it saw; `items` fixes the conveyor heap's size."""
     seed = int(np.random.default_rng([cfg.seed, index]).integers(2**31))
-    if cfg.station == "conveyor":
+    if cfg.objects == "props":
+        st = build_prop_stand(cfg.station, seed, PROPS[index % len(PROPS)])
+    elif cfg.station == "conveyor":
         st = build_heap(seed, items)
     else:
         st = stations.build(cfg.station, station_layout(cfg.station), seed)
@@ -325,6 +364,7 @@ def run(cfg: GraspBench, model: Path | None = None, progress=None, where: Where 
         "trials": n,
         "seed": cfg.seed,
         "masks": cfg.masks,
+        "objects": cfg.objects,
         "success_rate": round(ok / n, 4),
         "success_ci95": list(wilson95(ok, n)),
         "no_grasp_rate": round(sum(not r["planned"] for r in rows) / n, 4),

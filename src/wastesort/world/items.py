@@ -18,7 +18,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from wastesort.errors import ConfigError
-from wastesort.world.taxonomy import KIND_MATERIAL, KINDS, Material
+from wastesort.world.taxonomy import KIND_MATERIAL, KINDS, Material, material_of
 
 Range = tuple[float, float]
 RGB = tuple[float, float, float]
@@ -84,7 +84,9 @@ class ItemGeometry:
 
 
 @dataclass
-class _Shape:
+class Shape:
+    """A generator's surface in its own frame, before `item_geometry` centres it."""
+
     vertices: np.ndarray  # deformed
     faces: np.ndarray
     area: float  # nominal shell (or sheet) area, m^2: denting does not change how much material
@@ -94,7 +96,7 @@ class _Shape:
 _N_SEG = 24
 
 
-def _convex_hull(points: np.ndarray) -> trimesh.Trimesh:
+def convex_hull(points: np.ndarray) -> trimesh.Trimesh:
     """Hull wound outwards by qhull's own facet normals (trimesh's repair path needs networkx)."""
     h = ConvexHull(points)
     f, p = h.simplices.copy(), h.points
@@ -106,12 +108,12 @@ def _convex_hull(points: np.ndarray) -> trimesh.Trimesh:
     return mesh
 
 
-def _profile_area(keys: Sequence[tuple[float, float]]) -> float:
+def profile_area(keys: Sequence[tuple[float, float]]) -> float:
     r, z = np.asarray(keys, dtype=float).T
     return float(np.sum(np.pi * (r[:-1] + r[1:]) * np.hypot(np.diff(r), np.diff(z))))
 
 
-def _lathe(keys: Sequence[tuple[float, float]], step: float) -> trimesh.Trimesh:
+def lathe(keys: Sequence[tuple[float, float]], step: float) -> trimesh.Trimesh:
     """Surface of revolution of the (r, z) polyline `keys`, with rings at most `step` apart in z
     (so dents have vertices to bend); a point with r == 0 becomes a single pole vertex."""
     pts = np.asarray(keys, dtype=float)
@@ -173,7 +175,7 @@ def _crush_height(v: np.ndarray, rng: Rng, height: float) -> np.ndarray:
 _DRINK_CANS = [(0.066, 0.115), (0.066, 0.168), (0.058, 0.146), (0.053, 0.134)]  # 330/500/sleek/slim
 
 
-def _can(kind: str, rng: Rng) -> _Shape:
+def _can(kind: str, rng: Rng) -> Shape:
     if kind == "drink_can":
         d, h = _DRINK_CANS[rng.integers(len(_DRINK_CANS))]
         r = d / 2
@@ -216,15 +218,15 @@ def _can(kind: str, rng: Rng) -> _Shape:
             (0.004, h),
             (0, h),
         ]
-    mesh = _lathe(keys, h / 12)
+    mesh = lathe(keys, h / 12)
     depth = {"drink_can": 0.3, "food_can": 0.12, "aerosol_can": 0.08}[kind] * r
     v = _dents(mesh.vertices, _radial(mesh.vertices), rng, rng.integers(5), depth, (0.008, 0.02))
     if kind == "drink_can" and rng.random() < 0.35:
         v = _crush_height(v, rng, h)
-    return _Shape(v, mesh.faces, _profile_area(keys))
+    return Shape(v, mesh.faces, profile_area(keys))
 
 
-def _bottle(kind: str, rng: Rng) -> _Shape:
+def _bottle(kind: str, rng: Rng) -> Shape:
     if kind == "glass_jar":  # wide mouth under a screw lid: nearly convex, so one hull
         r, hb = rng.uniform(0.03, 0.041), rng.uniform(0.055, 0.11)
         zs = hb + 0.12 * r
@@ -240,8 +242,8 @@ def _bottle(kind: str, rng: Rng) -> _Shape:
             (0.8 * r, zs + 0.017),
             (0, zs + 0.017),
         ]
-        mesh = _lathe(keys, (zs + 0.017) / 12)
-        return _Shape(mesh.vertices, mesh.faces, _profile_area(keys))
+        mesh = lathe(keys, (zs + 0.017) / 12)
+        return Shape(mesh.vertices, mesh.faces, profile_area(keys))
     glass = kind == "glass_bottle"
     lo, hi = (0.25e-3, 0.75e-3) if glass else (0.33e-3, 1.5e-3)
     vol = rng.uniform(lo, hi)
@@ -267,21 +269,21 @@ def _bottle(kind: str, rng: Rng) -> _Shape:
             (0, zs + 0.025),
         ]
     keys = [(0, 0.005), (0.8 * r, 0), (r, 0.012), *shoulder, (rn, zs + 0.002), *neck]
-    mesh = _lathe(keys, neck[-1][1] / 12)
+    mesh = lathe(keys, neck[-1][1] / 12)
     v, z = mesh.vertices, mesh.vertices[:, 2]
     pieces = [z <= zs + 1e-9, z >= zs - 1e-9]
     if not glass:
         v = _dents(v, _radial(v), rng, rng.integers(5), 0.2 * r, (0.01, 0.03))
         if rng.random() < 0.4:
             v = _squash(v, rng.uniform(0.45, 0.9), np.clip((zs - z) / ls, 0, 1))
-    return _Shape(v, mesh.faces, _profile_area(keys), pieces)
+    return Shape(v, mesh.faces, profile_area(keys), pieces)
 
 
 _BRICKS = [(0.040, 0.063, 0.083), (0.045, 0.057, 0.1), (0.06, 0.063, 0.135), (0.063, 0.092, 0.165)]
 _GABLES = [(0.07, 0.07, 0.105), (0.07, 0.07, 0.195), (0.057, 0.057, 0.165)]  # roof on top
 
 
-def _box(kind: str, rng: Rng) -> _Shape:
+def _box(kind: str, rng: Rng) -> Shape:
     roof = 0.0
     if kind == "cardboard_box":  # lying flat, long side along x
         x, y, z = rng.uniform(0.08, 0.25), rng.uniform(0.05, 0.085), rng.uniform(0.02, 0.07)
@@ -293,17 +295,17 @@ def _box(kind: str, rng: Rng) -> _Shape:
     pm = (-0.5, 0.5)
     corners = [(a * x, b * y, c * z) for a in pm for b in pm for c in (0, 1)]
     ridge = [(0, b * y, z + roof) for b in pm] if roof else []
-    mesh = _convex_hull(np.array(corners + ridge))
+    mesh = convex_hull(np.array(corners + ridge))
     for _ in range(3):  # enough vertices for a dent to look smooth
         mesh = mesh.subdivide()
     depth = 0.12 * min(x, y, z)
     v = _dents(mesh.vertices, mesh.vertex_normals, rng, rng.integers(4), depth, (0.015, 0.04))
     if kind == "drink_carton" and rng.random() < 0.3:
         v = _squash(v, rng.uniform(0.5, 0.9), np.ones(len(v)))
-    return _Shape(v, mesh.faces, float(mesh.area))
+    return Shape(v, mesh.faces, float(mesh.area))
 
 
-def _crumpled(kind: str, rng: Rng) -> _Shape:
+def _crumpled(kind: str, rng: Rng) -> Shape:
     paper = kind == "crumpled_paper"
     sphere = trimesh.creation.icosphere(subdivisions=1 if paper else 2)  # paper folds coarsely
     dirs = sphere.vertices
@@ -329,12 +331,12 @@ def _crumpled(kind: str, rng: Rng) -> _Shape:
     mesh = trimesh.Trimesh((v - lo) / (hi - lo) * size, sphere.faces, process=False)
     if paper:  # flat facets split once more, only so the texture has vertices to map onto
         mesh = mesh.subdivide()
-        return _Shape(mesh.vertices, mesh.faces, float(area))
+        return Shape(mesh.vertices, mesh.faces, float(area))
     x = mesh.vertices[:, 0]  # two overlapping halves follow the long blob better than one hull
-    return _Shape(mesh.vertices, mesh.faces, float(area), [x <= 0.6 * size[0], x >= 0.4 * size[0]])
+    return Shape(mesh.vertices, mesh.faces, float(area), [x <= 0.6 * size[0], x >= 0.4 * size[0]])
 
 
-def _frustum(kind: str, rng: Rng) -> _Shape:
+def _frustum(kind: str, rng: Rng) -> Shape:
     """Cups: outer wall, rolled rim and inner wall, so the open top looks like a cup."""
     rt = rng.uniform(0.030, 0.040)
     if kind == "paper_cup":
@@ -347,30 +349,34 @@ def _frustum(kind: str, rng: Rng) -> _Shape:
         outer = [(0, 0), (rb, 0), (rt, h - 0.002)]
         rim = [(rt + 0.0015, h - 0.001), (rt + 0.0005, h), (rt - 0.0008, h - 0.001)]
         inner = [(rb - 0.0008, 0.0015), (0, 0.0015)]
-    mesh = _lathe(outer + rim + inner, h / 8)
-    pieces = _open_top_pieces(mesh.vertices, inner[-1][1])
+    mesh = lathe(outer + rim + inner, h / 8)
+    pieces = open_top_pieces(mesh.vertices, inner[-1][1])
     v = _dents(mesh.vertices, _radial(mesh.vertices), rng, rng.integers(4), 0.15 * rt, (0.01, 0.03))
     if rng.random() < 0.35:  # stepped on: the rim flattens, the base stays round
         v = _squash(v, rng.uniform(0.3, 0.85), np.clip(v[:, 2] / h, 0, 1))
-    return _Shape(v, mesh.faces, _profile_area(outer), pieces)
+    return Shape(v, mesh.faces, profile_area(outer), pieces)
 
 
 CUP_WALL_SECTORS = 8  # each a 45° slab of wall: its hull stands 3 mm proud of the inner wall
 
 
-def _open_top_pieces(v: np.ndarray, bottom_z: float) -> list[np.ndarray]:
-    """Vertex masks of an open vessel's hulls: the base, and the wall in sectors that share
-    their edges. One hull of a cup is a solid frustum, and a pad or a neighbour that goes into
-    the cup, where the camera sees room, lands on its lid instead."""
+def open_top_pieces(
+    v: np.ndarray, bottom_z: float, sectors: int = CUP_WALL_SECTORS
+) -> list[np.ndarray]:
+    """Vertex masks of an open vessel's hulls: the base, and the wall in `sectors` (a divisor of
+    the lathe's 24 columns) that share their edges. One hull of a cup is a solid frustum, and a
+    pad or a neighbour that goes into the cup, where the camera sees room, lands on its lid
+    instead. A sector's hull stands r (1 − cos(π / sectors)) proud of an inner wall of radius
+    r: wider vessels need more of them."""
     step = 2 * np.pi / _N_SEG
     column = np.round(np.arctan2(v[:, 1], v[:, 0]) / step).astype(int) % _N_SEG
     on_axis = np.hypot(v[:, 0], v[:, 1]) < 1e-9
-    width = _N_SEG // CUP_WALL_SECTORS
-    walls = [~on_axis & ((column - k * width) % _N_SEG <= width) for k in range(CUP_WALL_SECTORS)]
+    width = _N_SEG // sectors
+    walls = [~on_axis & ((column - k * width) % _N_SEG <= width) for k in range(sectors)]
     return [v[:, 2] <= bottom_z + 1e-9, *walls]
 
 
-_FAMILY: dict[str, Callable[[str, Rng], _Shape]] = {
+_FAMILY: dict[str, Callable[[str, Rng], Shape]] = {
     **dict.fromkeys(("drink_can", "food_can", "aerosol_can"), _can),
     **dict.fromkeys(("plastic_bottle", "glass_bottle", "glass_jar"), _bottle),
     **dict.fromkeys(("drink_carton", "cardboard_box"), _box),
@@ -426,11 +432,17 @@ def generate_item(kind: str, rng: np.random.Generator) -> ItemGeometry:
         raise ConfigError("kind", f"unknown item kind {kind!r}; known: {', '.join(KINDS)}")
     spec = KIND_SPECS[kind]
     shape = _FAMILY[kind](kind, rng)
-    v = shape.vertices - (shape.vertices.min(0) + shape.vertices.max(0)) / 2
-    visual = trimesh.Trimesh(v, shape.faces, process=False)
-    hulls = [_convex_hull(v if m is None else v[m]) for m in shape.pieces or [None]]
     thickness = rng.uniform(*spec.wall_thickness_m)
     mass = DENSITY_KG_M3[KIND_MATERIAL[kind]] * shape.area * thickness
+    return item_geometry(kind, shape, mass, spec.friction, rng)
+
+
+def item_geometry(kind: str, shape: Shape, mass: float, friction: Range, rng: Rng) -> ItemGeometry:
+    """`shape` centred on its bounding box, with its hulls, a random look and a friction drawn
+    from `friction`: what every generated object, item or prop, is made into."""
+    v = shape.vertices - (shape.vertices.min(0) + shape.vertices.max(0)) / 2
+    visual = trimesh.Trimesh(v, shape.faces, process=False)
+    hulls = [convex_hull(v if m is None else v[m]) for m in shape.pieces or [None]]
     base, label, ink, alpha = _look(kind, rng)
     texture = _texture(rng, base, label, ink, kind not in _NO_BAND, _LINES.get(kind, 0))
     uv = np.column_stack(
@@ -446,7 +458,7 @@ def generate_item(kind: str, rng: np.random.Generator) -> ItemGeometry:
         hulls=hulls,
         extents=visual.extents.copy(),
         mass=float(mass),
-        friction=float(rng.uniform(*spec.friction)),
+        friction=float(rng.uniform(*friction)),
         rgba=(*map(float, base), alpha),
         texture=texture,
     )
@@ -479,7 +491,7 @@ def add_item_body(
         name=f"{name}/texture", type=mujoco.mjtTexture.mjTEXTURE_2D, width=64, height=64, nchannel=3
     )
     tex.data = item.texture.tobytes()
-    shine = _SHINE.get(KIND_MATERIAL[item.kind], 0.1)
+    shine = _SHINE.get(material_of(item.kind), 0.1)
     mat = spec.add_material(
         name=f"{name}/material", rgba=[1, 1, 1, item.rgba[3]], specular=shine, shininess=shine
     )

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from wastesort.errors import ConfigError
-from wastesort.world.taxonomy import KINDS, Bin, bin_of, material_of, parse_bin
+from wastesort.world.taxonomy import KINDS, PROPS, Bin, bin_of, material_of, parse_bin
 
 
 @dataclass
@@ -71,11 +71,13 @@ def _check_joints(name: str, q: tuple[float, ...], n: int) -> None:
 
 
 def _check_kinds(name: str, kinds: tuple[str, ...]) -> None:
+    """Waste kinds, or props (which the grasp bench stands on a station alone)."""
     if not kinds:
         raise ConfigError(name, "must list at least one item kind")
     for k in kinds:
-        if k not in KINDS:
-            raise ConfigError(name, f"unknown item kind {k!r}; known: {', '.join(KINDS)}")
+        if k not in KINDS and k not in PROPS:
+            known = f"{', '.join(KINDS)}; props: {', '.join(PROPS)}"
+            raise ConfigError(name, f"unknown item kind {k!r}; known: {known}")
         material_of(k)
 
 

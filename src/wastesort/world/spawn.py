@@ -1,4 +1,4 @@
-"""Put a seeded mix of generated garbage items into a spec and record what each one is."""
+"""Put a seeded mix of generated garbage items (or props) into a spec; record what each one is."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 
 from wastesort.world.items import ItemGeometry, add_item_body, generate_item
+from wastesort.world.props import generate_prop
 from wastesort.world.scene import Item
-from wastesort.world.taxonomy import bin_of, material_of
+from wastesort.world.taxonomy import PROPS, bin_of, material_of
 
 
 def add_items(
@@ -17,12 +18,12 @@ def add_items(
     poses: list[tuple[np.ndarray, np.ndarray]],
     first: int = 0,
 ) -> tuple[list[Item], list[ItemGeometry]]:
-    """One item of a random kind at each (p_W, quat_W) in `poses`; item i is body `item{i}`,
-    numbered from `first`."""
+    """One item of a random kind (a waste kind or a prop) at each (p_W, quat_W) in `poses`;
+    item i is body `item{i}`, numbered from `first`."""
     items, shapes = [], []
     for i, (p_W, quat_W) in enumerate(poses, start=first):
         kind = kinds[rng.integers(len(kinds))]
-        shape = generate_item(kind, rng)
+        shape = generate_prop(kind, rng) if kind in PROPS else generate_item(kind, rng)
         body = f"item{i}"
         add_item_body(spec, shape, body, p_W, quat_W)
         items.append(

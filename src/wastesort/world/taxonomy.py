@@ -1,4 +1,5 @@
-"""The one table that says what each garbage kind is made of and which bin it belongs in.
+"""The one table that says what each garbage kind (and each prop) is made of and which bin it
+belongs in.
 
 kind → material → bin. Everything else (item generation, detector classes, bin routing, TACO
 conversion) reads these tables rather than keeping its own copy.
@@ -55,6 +56,17 @@ KIND_MATERIAL: dict[str, Material] = {
 
 KINDS: tuple[str, ...] = tuple(KIND_MATERIAL)
 
+# Not waste: what the grasp bench stands before the robot to be taken by a rim, a wall or a
+# handle (world/props.py). The simulator's masks name what they show, so a prop has a material;
+# it is never one of the detector's classes, so props stay out of KINDS.
+PROP_MATERIAL: dict[str, Material] = {
+    "mug": Material.OTHER,  # ceramic: the residual bin
+    "bucket": Material.PLASTIC,
+    "open_box": Material.CARDBOARD,
+}
+
+PROPS: tuple[str, ...] = tuple(PROP_MATERIAL)
+
 # RGB of each bin's body, after the common European colour code, so images are easy to read.
 BIN_RGBA: dict[Bin, tuple[float, float, float, float]] = {
     Bin.PAPER: (0.15, 0.35, 0.8, 1.0),
@@ -66,12 +78,11 @@ BIN_RGBA: dict[Bin, tuple[float, float, float, float]] = {
 
 
 def material_of(kind: str) -> Material:
-    try:
-        return KIND_MATERIAL[kind]
-    except KeyError:
-        raise ConfigError(
-            "kind", f"unknown item kind {kind!r}; known: {', '.join(KINDS)}"
-        ) from None
+    """The material of a waste kind or of a prop."""
+    material = KIND_MATERIAL.get(kind) or PROP_MATERIAL.get(kind)
+    if material is None:
+        raise ConfigError("kind", f"unknown item kind {kind!r}; known: {', '.join(KINDS)}")
+    return material
 
 
 def bin_of(kind: str) -> Bin:
