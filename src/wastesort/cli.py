@@ -503,6 +503,46 @@ def eval_materials(
             console.print(f"{m}: {c['right']} of {c['photos']} right, {c['found']} found")
 
 
+@app.command("eval-clouds")
+@user_errors
+def eval_clouds(
+    clouds: Path = typer.Option(..., help="Folder of real depth clouds (.pcd, .ply, .npy), each "
+                                "a camera frame with the sensor at the origin."),  # fmt: skip
+    method: str = typer.Option("gpd", help="gpd | antipodal | center"),
+    hand: str = typer.Option("robotiq_2f85", help="robotiq_2f85 | panda"),
+    out: Path | None = typer.Option(None, help="Folder for summary.json and clouds.jsonl."),
+    seed: int = typer.Option(0),
+    as_json: bool = JSON_OPTION,
+) -> None:
+    """Grasps on real clouds, planned as `grasp --cloud` plans them: the share of objects with
+    a grasp on their own surface within the stroke, scored against the points' labels where a
+    PCD has them (OSD's scheme), else against the objects found."""
+    from wastesort.bench.clouds import evaluate_cloud, list_clouds, summarise, write_outcomes
+    from wastesort.grasp.hand import HANDS
+    from wastesort.grasp.planners import PLANNERS
+
+    if method not in PLANNERS:
+        raise ConfigError("method", f"unknown {method!r}; known: {', '.join(PLANNERS)}")
+    if hand not in HANDS:
+        raise ConfigError("hand", f"unknown {hand!r}; known: {', '.join(HANDS)}")
+    paths, geometry = list_clouds(clouds), HANDS[hand]()
+    outcomes = []
+
+    def job(advance):
+        for path in paths:
+            o = evaluate_cloud(path, geometry, method, seed)
+            if o.problem:
+                print(f"wastesort: {path}: {o.problem}; left out", file=sys.stderr)
+            outcomes.append(o)
+            advance(1)
+
+    with_bar("clouds", len(paths), job)
+    summary = summarise(outcomes)
+    if out is not None:
+        write_outcomes(outcomes, summary, out)
+    report(summary, as_json, f"grasps on {clouds} ({summary['clouds']} clouds)")
+
+
 @app.command("taco-convert")
 @user_errors
 def taco_convert(

@@ -38,6 +38,7 @@ class CloudGrasps:
     points: int  # valid points read
     support: Plane | None  # the dominant support (floor or table)
     objects: list[np.ndarray] = field(default_factory=list)
+    supports: list[Plane] = field(default_factory=list)  # what each object stands on
     grasps: list[tuple[int, Grasp]] = field(default_factory=list)  # (object index, grasp)
     reason: str | None = None  # why there are none
 
@@ -246,7 +247,7 @@ def plan_on_cloud(
             if o.support.height(o.points).max() >= min_height_m:  # lower: the support's scatter
                 found.append(o)
     objects = [o.points for o in found]
-    result = CloudGrasps(len(p), floor, objects)
+    result = CloudGrasps(len(p), floor, objects, [o.support for o in found])
     if not objects:
         result.reason = "nothing stands on the support plane"
         return result
