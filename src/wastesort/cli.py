@@ -564,7 +564,7 @@ def taco_convert(
 @user_errors
 def grasp_cloud(
     cloud: Path = typer.Option(..., help="Point cloud: .pcd (ascii/binary), .ply or .npy."),
-    method: str = typer.Option("center", help="center | antipodal | gpd"),
+    method: str = typer.Option("gpd", help="gpd (local grasps, as GPD) | antipodal | center"),
     hand: str = typer.Option("robotiq_2f85", help="robotiq_2f85 | panda"),
     out: Path | None = typer.Option(None, help="PNG drawing the best grasps."),
     best: int = typer.Option(5, help="Grasps to list and draw."),

@@ -9,6 +9,9 @@ is scored against its own points; otherwise against the objects the planner foun
 
 A grasp is on an object when at least `ON_SHARE` of the cloud's points between its pads belong
 to that object: pads that close on the table, on a neighbour or on air are not a grasp on it.
+It counts only where the fully open hand is clear of the whole frame (every point the camera
+saw, and the table): a grasp that fits the planner's own segmentation but runs a pad into a part
+of the object it left out, or into a neighbour, is no grasp.
 An object "fits the hand" when its labelled points, seen from above the table, are narrower than
 the stroke across some heading; one that does not can only be held by a rim, a wall or a handle.
 """
@@ -23,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from wastesort.errors import ConfigError, WastesortError
-from wastesort.grasp.candidate import Grasp, footprint
+from wastesort.grasp.candidate import Grasp, GraspConstraints, footprint, hand_collides
 from wastesort.grasp.hand import HandGeometry
 from wastesort.grasp.raw_cloud import plan_on_cloud
+from wastesort.sense.cloud import voxel_down
 from wastesort.sense.cloud_files import load_cloud, load_pcd_fields
 
 from .grasp import wilson95
@@ -42,6 +46,7 @@ class CloudOutcome:
     points: int = 0
     found: int = 0  # objects the planner found
     grasps: int = 0
+    colliding: int = 0  # of those, grasps whose open hand runs into the frame's points
     best_score: float | None = None
     best_ties: int = 0  # other grasps of the frame scored within TIE_SCORE of the best
     best_on_object: bool | None = None  # the best grasp's pads close on one object
@@ -118,9 +123,15 @@ def evaluate_cloud(path: Path, hand: HandGeometry, method: str, seed: int) -> Cl
         for k, obj in enumerate(result.objects, 1):
             owners[_rows_of(p, obj)] = k
         ids = list(range(1, len(result.objects) + 1))
-    within = [(k, g) for k, g in result.grasps if g.width <= hand.max_stroke]
-    held = {owner_of(g, p, owners, hand) for _, g in within}
     support = result.support
+    everything = voxel_down(p, 0.002)
+    clear = GraspConstraints(support=support)
+    within = [g for _, g in result.grasps if g.width <= hand.max_stroke]
+    # The pick comes in with the fingers fully open: the pads stand at the whole stroke.
+    free = [
+        g for g in within if not hand_collides(g.X_WG, hand.max_stroke, everything, hand, clear)
+    ]
+    held = {owner_of(g, p, owners, hand) for g in free}
     narrowest = {
         int(k): (footprint(p[owners == k], support)[1][0][0] if support is not None else np.inf)
         for k in ids
@@ -132,6 +143,7 @@ def evaluate_cloud(path: Path, hand: HandGeometry, method: str, seed: int) -> Cl
         points=len(p),
         found=len(result.objects),
         grasps=len(result.grasps),
+        colliding=len(within) - len(free),
         best_score=round(best.score, 4) if best else None,
         best_ties=sum(abs(g.score - best.score) < TIE_SCORE for _, g in result.grasps[1:])
         if best
@@ -168,6 +180,7 @@ def summarise(outcomes: list[CloudOutcome]) -> dict:
     with_best = [o for o in read if o.best_on_object is not None]
     on = sum(o.best_on_object for o in with_best)
     plan = [o.plan_s for o in read]
+    grasps = sum(o.grasps for o in read)
     return {
         "clouds": len(outcomes),
         "unreadable": len(outcomes) - len(read),
@@ -180,6 +193,7 @@ def summarise(outcomes: list[CloudOutcome]) -> dict:
         "objects_fitting_grasped_ci95": wilson95(fitting_grasped, fitting),
         "best_on_object": round(on / len(with_best), 4) if with_best else 0.0,
         "best_on_object_ci95": wilson95(on, len(with_best)),
+        "grasps_colliding": round(sum(o.colliding for o in read) / grasps, 4) if grasps else 0.0,
         "frames_best_tied": sum(o.best_ties > 0 for o in read),
         "frames_no_grasp": sum(o.grasps == 0 for o in read),
         "plan_s_median": round(float(np.median(plan)), 3) if plan else 0.0,
