@@ -223,3 +223,28 @@ def test_eval_clouds_needs_a_folder_with_clouds(tmp_path):
     )  # fmt: skip
     said = [line for line in r.stderr.splitlines() if line.strip()]
     assert r.returncode == 2 and len(said) == 1 and "clouds" in said[0]
+
+
+def test_a_cup_stays_one_object_though_its_walls_stand_above_its_inner_bottom():
+    from wastesort.grasp.raw_cloud import stacked
+    from wastesort.sense.cloud import normals, voxel_down
+
+    cup = voxel_down(_open_ring(0.045, 0.1), 0.003)
+    eye = np.array([0.0, -0.5, 0.6])
+    parts = stacked(cup, normals(cup, eye), FLOOR, 0.006, 0.015)
+    assert len(parts) == 1 and len(parts[0].points) == len(cup)
+    # A can standing on the cup's rim's level is another object: a box on a box.
+    rng = np.random.default_rng(5)
+    lid = np.c_[rng.uniform(-0.1, 0.1, (3000, 2)), np.full(3000, 0.06)]
+    sides = np.c_[rng.uniform(-0.1, 0.1, 2000), np.full(2000, -0.1), rng.uniform(0, 0.06, 2000)]
+    a = rng.uniform(0, np.pi, 2000)
+    can = np.c_[0.03 * np.cos(a), -0.03 * np.sin(a), 0.06 + rng.uniform(0, 0.1, 2000)]
+    top = np.c_[0.03 * np.sqrt(rng.uniform(0, 1, 800)) * np.cos(b := rng.uniform(0, 6.3, 800)),
+                0.03 * np.sqrt(rng.uniform(0, 1, 800)) * np.sin(b), np.full(800, 0.16)]  # fmt: skip
+    lid = lid[np.linalg.norm(lid[:, :2], axis=1) > 0.03]  # under the can: out of sight
+    scene = voxel_down(np.r_[lid, sides, can, top] + rng.normal(0, 0.0005, (len(lid) + 4800, 3)),
+                       0.003)  # fmt: skip
+    parts = stacked(scene, normals(scene, eye), FLOOR, 0.006, 0.015)
+    assert len(parts) == 2
+    on_lid = min(parts, key=lambda o: len(o.points))
+    assert abs(on_lid.support.d - 0.06) < 0.004 and on_lid.points[:, 2].min() > 0.055
