@@ -390,11 +390,27 @@ PHOTO_IMGSZ_OPTION = typer.Option(320, "--imgsz")
 JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object and nothing else.")
 
 
-def say_photo_problem(path, problem: str | None, note: str | None) -> None:
-    """One stderr line for a photo left out (`problem`) or read with a change (`note`)."""
+def say_file_problem(path, problem: str | None, note: str | None = None) -> None:
+    """One stderr line for a file left out (`problem`) or read with a change (`note`)."""
     if problem or note:
         verb = "left out" if problem else "read"
         print(f"wastesort: {path}: {problem or note}; {verb}", file=sys.stderr)
+
+
+def evaluate_each(label: str, inputs: list, evaluate) -> list:
+    """`evaluate` on each input under a progress bar, each outcome's problem or note said as
+    it comes (an outcome has `path`, `problem` and, if it may, `note`)."""
+    outcomes = []
+
+    def job(advance):
+        for x in inputs:
+            o = evaluate(x)
+            say_file_problem(o.path, o.problem, getattr(o, "note", None))
+            outcomes.append(o)
+            advance(1)
+
+    with_bar(label, len(inputs), job)
+    return outcomes
 
 
 def photo_detector(model: Path, imgsz: int, conf: float, kinds: str, materials: str):
@@ -427,7 +443,7 @@ def detect(
     report = []
     for path in images:
         read = read_photo(path)
-        say_photo_problem(path, read.problem, read.note)
+        say_file_problem(path, read.problem, read.note)
         if read.rgb is None:
             report.append({"path": str(path), "error": read.problem, "detections": []})
             continue
@@ -483,16 +499,7 @@ def eval_materials(
 
     photos = list_photos(images, labels)
     detector = photo_detector(model, imgsz, conf, kinds, materials)
-    outcomes = []
-
-    def job(advance):
-        for photo in photos:
-            o = evaluate_photo(detector, photo, conf)
-            say_photo_problem(o.path, o.problem, o.note)
-            outcomes.append(o)
-            advance(1)
-
-    with_bar("photos", len(photos), job)
+    outcomes = evaluate_each("photos", photos, lambda ph: evaluate_photo(detector, ph, conf))
     summary = summarise(outcomes)
     if out is not None:
         write_outcomes(outcomes, summary, out)
@@ -526,17 +533,7 @@ def eval_clouds(
     if hand not in HANDS:
         raise ConfigError("hand", f"unknown {hand!r}; known: {', '.join(HANDS)}")
     paths, geometry = list_clouds(clouds), HANDS[hand]()
-    outcomes = []
-
-    def job(advance):
-        for path in paths:
-            o = evaluate_cloud(path, geometry, method, seed)
-            if o.problem:
-                print(f"wastesort: {path}: {o.problem}; left out", file=sys.stderr)
-            outcomes.append(o)
-            advance(1)
-
-    with_bar("clouds", len(paths), job)
+    outcomes = evaluate_each("clouds", paths, lambda p: evaluate_cloud(p, geometry, method, seed))
     summary = summarise(outcomes)
     if out is not None:
         write_outcomes(outcomes, summary, out)
