@@ -23,10 +23,12 @@ class FakeVlm(BaseHTTPRequestHandler):
     reply = '{"name": "soda can", "category": "metal"}'
     delay_s = 0.0
     requests: list[dict] = []
+    keys: list[str] = []  # the Authorization header of each request
 
     def do_POST(self):  # noqa: N802 (http.server's naming)
         body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
         type(self).requests.append(body)
+        type(self).keys.append(self.headers.get("Authorization", ""))
         time.sleep(self.delay_s)
         payload = {
             "id": "x",
@@ -60,6 +62,7 @@ def server():
     FakeVlm.reply = '{"name": "soda can", "category": "metal"}'
     FakeVlm.delay_s = 0.0
     FakeVlm.requests = []
+    FakeVlm.keys = []
     srv = ThreadingHTTPServer(("127.0.0.1", 0), FakeVlm)
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     yield f"http://127.0.0.1:{srv.server_address[1]}/v1"
@@ -80,7 +83,7 @@ def _frame_and_detections(n=2):
 
 
 def _classifier(url, **kw):
-    return VlmClassifier(VlmSettings(model="test-vlm", base_url=url, api_key="k", **kw))
+    return VlmClassifier(VlmSettings(model="test-vlm", base_url=url, **kw))
 
 
 def test_a_good_answer_becomes_the_label_and_the_request_carries_the_crop(server):
@@ -156,7 +159,7 @@ def test_the_conveyor_run_sorts_by_what_the_vlm_says(server):
     metal, so everything the arm releases goes to the metal bin, whatever it really is."""
     from wastesort.runs.conveyor import RunConfig, run
 
-    vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
+    vlm = VlmSettings("fake-vlm", server, timeout_s=2.0, retries=0)
     cfg = RunConfig(
         minutes=0.3, masks="truth", classifier="vlm", seed=3, placement="place", vlm=vlm
     )
@@ -175,7 +178,7 @@ def test_a_run_whose_vlm_is_down_goes_on_with_the_detectors_labels_and_counts_ea
     label falls back, is counted by reason in the summary, and the arm still puts items away."""
     from wastesort.runs.pedestals import PedestalsRunConfig, run
 
-    vlm = VlmSettings("fake-vlm", "http://127.0.0.1:9/v1", "k", timeout_s=0.5, retries=0)
+    vlm = VlmSettings("fake-vlm", "http://127.0.0.1:9/v1", timeout_s=0.5, retries=0)
     cfg = PedestalsRunConfig(masks="truth", classifier="vlm", seed=1, minutes=0.3,
                              stream_pool=0, vlm=vlm)  # fmt: skip
     result = run(cfg)
@@ -190,7 +193,7 @@ def test_the_perception_bench_scores_the_labels_the_vlm_gives(server):
     share of the scene's items that are metal, not the masks' own (always right) kinds."""
     from wastesort.bench.perception import PerceptionBench, _station, run
 
-    vlm = VlmSettings("fake-vlm", server, "k", timeout_s=2.0, retries=0)
+    vlm = VlmSettings("fake-vlm", server, timeout_s=2.0, retries=0)
     cfg = PerceptionBench(trials=1, masks="truth", classifier="vlm", width=320, height=240,
                           vlm=vlm)  # fmt: skip
     result = run(cfg, None, VlmClassifier(vlm))
@@ -199,3 +202,39 @@ def test_the_perception_bench_scores_the_labels_the_vlm_gives(server):
     assert result["objects"] == len(items) and 0 < metal < len(items)
     assert result["material_accuracy_fused"] == round(metal / len(items), 4)
     assert result["vlm"]["answered"] == result["vlm"]["requests"] == len(FakeVlm.requests) > 0
+
+
+def test_the_key_comes_from_a_file_reaches_the_endpoint_and_is_in_nothing_a_run_writes(
+    server, tmp_path
+):
+    """A key on the command line is in the process list for every user of the machine: it comes
+    from a file (or $OPENAI_API_KEY). The endpoint gets it; no output, event, summary or line on
+    the terminal shows it."""
+    import os
+    import subprocess
+    import sys
+
+    key = "sk-test-" + "7f3a9c" * 6
+    key_file = tmp_path / "vlm.key"
+    key_file.write_text(key + "\n")
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "wastesort.cli", "run", "--station", "conveyor",
+            "--classifier", "vlm", "--masks", "truth", "--placement", "place", "--minutes", "0.2",
+            "--seed", "3", "--vlm-model", "fake-vlm", "--vlm-base-url", server,
+            "--vlm-api-key-file", str(key_file), "--out", str(out), "--json"]  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "OPENAI_API_KEY"}
+    r = subprocess.run(argv, capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert key not in " ".join(argv)
+    assert FakeVlm.keys and set(FakeVlm.keys) == {f"Bearer {key}"}
+    written = [p for p in out.rglob("*") if p.is_file()]
+    assert {p.name for p in written} >= {"summary.json", "events.jsonl", "lots.jsonl"}
+    for text in [r.stdout, r.stderr] + [p.read_bytes().decode("latin-1") for p in written]:
+        assert key not in text and key[8:] not in text
+    # A key file that is empty or missing: one line naming the option, exit 2, before the run.
+    key_file.write_text("")
+    for path in (key_file, tmp_path / "no.key"):
+        argv[argv.index("--vlm-api-key-file") + 1] = str(path)
+        r = subprocess.run(argv, capture_output=True, text=True, env=env)
+        said = [line for line in r.stderr.splitlines() if line.strip()]
+        assert r.returncode == 2 and len(said) == 1 and "vlm_api_key_file" in said[0]

@@ -390,6 +390,23 @@ PHOTO_IMGSZ_OPTION = typer.Option(320, "--imgsz")
 JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object and nothing else.")
 
 
+# A key given as an option's value is in the process list for every user of the machine: the
+# option names a file that holds it instead.
+VLM_KEY_FILE_OPTION = typer.Option(
+    None, help="File whose first line is the endpoint's key; else $OPENAI_API_KEY."
+)
+
+
+def vlm_key_file(path: Path | None) -> str | None:
+    """The key file as the settings keep it, read once now so a wrong path fails before a run."""
+    from wastesort.perceive.vlm import VlmSettings, api_key
+
+    if path is None:
+        return None
+    api_key(VlmSettings(api_key_file=str(path)))
+    return str(path)
+
+
 def say_file_problem(path, problem: str | None, note: str | None = None) -> None:
     """One stderr line for a file left out (`problem`) or read with a change (`note`)."""
     if problem or note:
@@ -708,7 +725,7 @@ def run_station(
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
     vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
     vlm_base_url: str | None = typer.Option(None, help="OpenAI-compatible endpoint."),
-    vlm_api_key: str | None = typer.Option(None, help="Key for the endpoint."),
+    vlm_api_key_file: Path | None = VLM_KEY_FILE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """A station sorting closed-loop (the conveyor: what the belt brings; the pedestals: every
@@ -719,7 +736,7 @@ def run_station(
 
     if station not in ("conveyor", "pedestals", "floor"):
         raise ConfigError("station", f"must be conveyor, pedestals or floor, not {station!r}")
-    vlm = VlmSettings(vlm_model, vlm_base_url, vlm_api_key)
+    vlm = VlmSettings(vlm_model, vlm_base_url, vlm_key_file(vlm_api_key_file))
     layout_file = None if config is None else str(config)
     if station == "floor":
         from wastesort.runs.floor import FloorRunConfig, run
@@ -830,9 +847,7 @@ def bench_perception(
     vlm_base_url: str | None = typer.Option(
         None, help="OpenAI-compatible endpoint; else $OPENAI_BASE_URL."
     ),
-    vlm_api_key: str | None = typer.Option(
-        None, help="Key for the endpoint; else $OPENAI_API_KEY."
-    ),
+    vlm_api_key_file: Path | None = VLM_KEY_FILE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Centroid error, single-view vs fused material accuracy, and latency of perception."""
@@ -845,7 +860,7 @@ def bench_perception(
         seed,
         classifier,
         masks,
-        vlm=VlmSettings(vlm_model, vlm_base_url, vlm_api_key),
+        vlm=VlmSettings(vlm_model, vlm_base_url, vlm_key_file(vlm_api_key_file)),
     )
     detector, labeller = setup(cfg, model)
     result = with_bar("perception trials", trials, lambda a: run(cfg, detector, labeller, a))

@@ -19,12 +19,14 @@ import re
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
+from wastesort.errors import ConfigError
 from wastesort.sense.camera import RGBDFrame
 from wastesort.world.taxonomy import Material
 
@@ -51,7 +53,10 @@ class VlmAnswer(BaseModel):
 class VlmSettings:
     model: str = "gpt-4o"
     base_url: str | None = None  # else OPENAI_BASE_URL, else the client's default
-    api_key: str | None = None  # else OPENAI_API_KEY
+    # A file that holds the key, else $OPENAI_API_KEY. The key itself is held by no settings
+    # object, so no summary, row or repr that writes the settings can show it; and not on the
+    # command line, where every user of the machine sees it in the process list.
+    api_key_file: str | None = None
     timeout_s: float = 10.0
     retries: int = 2
     concurrency: int = 4
@@ -98,6 +103,20 @@ def parse_answer(text: str) -> VlmAnswer:
     return VlmAnswer.model_validate(json.loads(m.group(1)))
 
 
+def api_key(settings: VlmSettings) -> str | None:
+    """The endpoint's key: the first line of `settings.api_key_file`, else $OPENAI_API_KEY."""
+    if settings.api_key_file is None:
+        return os.environ.get("OPENAI_API_KEY")
+    path = Path(settings.api_key_file)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError("vlm_api_key_file", f"{path}: cannot read ({type(e).__name__})") from None
+    if not lines or not lines[0].strip():
+        raise ConfigError("vlm_api_key_file", f"{path}: empty; put the key on its first line")
+    return lines[0].strip()
+
+
 class VlmClassifier:
     name = "vlm"
 
@@ -107,7 +126,7 @@ class VlmClassifier:
         self.settings = settings
         self.client = client or OpenAI(
             base_url=settings.base_url or os.environ.get("OPENAI_BASE_URL"),
-            api_key=settings.api_key or os.environ.get("OPENAI_API_KEY") or "none",
+            api_key=api_key(settings) or "none",
             timeout=settings.timeout_s,
             max_retries=settings.retries,
         )
