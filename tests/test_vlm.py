@@ -9,6 +9,7 @@ import json
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,12 +205,31 @@ def test_the_perception_bench_scores_the_labels_the_vlm_gives(server):
     assert result["vlm"]["answered"] == result["vlm"]["requests"] == len(FakeVlm.requests) > 0
 
 
+# Put on a run's path as its sitecustomize: logs each socket connection the process opens and
+# each file it opens for reading through Python.
+WATCH = """
+import builtins, io, os, socket
+_log = open({log!r}, "a", buffering=1)
+_connect, _open = socket.socket.connect, io.open
+def connect(self, address):
+    _log.write(f"connect {{address}}\\n")
+    return _connect(self, address)
+def watched_open(file, mode="r", *args, **kwargs):
+    if isinstance(file, (str, os.PathLike)) and "r" in mode:
+        _log.write(f"open {{os.fspath(file)}}\\n")
+    return _open(file, mode, *args, **kwargs)
+socket.socket.connect = connect
+builtins.open = io.open = watched_open
+"""
+
+
 def test_the_key_comes_from_a_file_reaches_the_endpoint_and_is_in_nothing_a_run_writes(
     server, tmp_path
 ):
     """A key on the command line is in the process list for every user of the machine: it comes
     from a file (or $OPENAI_API_KEY). The endpoint gets it; no output, event, summary or line on
-    the terminal shows it."""
+    the terminal shows it. The run connects to nothing but the endpoint, and of the model files
+    reads JSON only (the ONNX models onnxruntime reads itself): no pickles."""
     import os
     import subprocess
     import sys
@@ -222,10 +242,20 @@ def test_the_key_comes_from_a_file_reaches_the_endpoint_and_is_in_nothing_a_run_
             "--classifier", "vlm", "--masks", "truth", "--placement", "place", "--minutes", "0.2",
             "--seed", "3", "--vlm-model", "fake-vlm", "--vlm-base-url", server,
             "--vlm-api-key-file", str(key_file), "--out", str(out), "--json"]  # fmt: skip
+    # Every connection the run opens and every file it reads, recorded from inside it.
+    watch, seen = tmp_path / "watch", tmp_path / "seen.txt"
+    watch.mkdir()
+    (watch / "sitecustomize.py").write_text(WATCH.format(log=str(seen)))
     env = {k: v for k, v in os.environ.items() if k != "OPENAI_API_KEY"}
+    env["PYTHONPATH"] = os.pathsep.join([str(watch), env.get("PYTHONPATH", "")])
     r = subprocess.run(argv, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert key not in " ".join(argv)
+    log = [line.split(" ", 1) for line in seen.read_text().splitlines()]
+    port = int(server.rsplit(":", 1)[1].split("/")[0])
+    assert {a for k, a in log if k == "connect"} == {f"('127.0.0.1', {port})"}
+    models = {Path(a).suffix for k, a in log if k == "open" and "/models/" in a}
+    assert models and models <= {".json", ".onnx"}
     assert FakeVlm.keys and set(FakeVlm.keys) == {f"Bearer {key}"}
     written = [p for p in out.rglob("*") if p.is_file()]
     assert {p.name for p in written} >= {"summary.json", "events.jsonl", "lots.jsonl"}
