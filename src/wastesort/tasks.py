@@ -30,6 +30,7 @@ from pathlib import Path
 
 from distributed import WorkerPlugin
 
+from wastesort import atomic
 from wastesort.errors import ConfigError
 from wastesort.sense.camera import one_render_thread
 
@@ -320,9 +321,8 @@ def _rewrite_in_order(out: Path, settings: dict, fields: tuple[str, ...]) -> lis
         if r.get("settings") == settings and not (r.get("failed") and k in mine
                                                   and not mine[k].get("failed")):  # fmt: skip
             mine[k] = r
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in others + [mine[k] for k in sorted(mine)]))
-    os.replace(tmp, out)
+    rows = others + [mine[k] for k in sorted(mine)]
+    atomic.write_text(out, "".join(json.dumps(r) + "\n" for r in rows))
 
 
 def run_tasks(

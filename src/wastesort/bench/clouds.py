@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wastesort import atomic
 from wastesort.errors import ConfigError, WastesortError
 from wastesort.grasp.candidate import Grasp, GraspConstraints, footprint, hand_collides
 from wastesort.grasp.hand import HandGeometry
@@ -202,10 +203,6 @@ def summarise(outcomes: list[CloudOutcome]) -> dict:
 
 def write_outcomes(outcomes: list[CloudOutcome], summary: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    for name, text in (
-        ("clouds.jsonl", "".join(json.dumps(asdict(o)) + "\n" for o in outcomes)),
-        ("summary.json", json.dumps(summary, indent=1)),
-    ):
-        tmp = out / f"{name}.tmp"
-        tmp.write_text(text)
-        tmp.replace(out / name)
+    rows = "".join(json.dumps(asdict(o)) + "\n" for o in outcomes)
+    atomic.write_text(out / "clouds.jsonl", rows)
+    atomic.write_text(out / "summary.json", json.dumps(summary, indent=1))

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wastesort import atomic
 from wastesort.dataset.photos import Photo, read_photo
 from wastesort.perceive.detector import Detector
 from wastesort.world.taxonomy import Material
@@ -108,16 +109,14 @@ def confusion_png(summary: dict, path: Path) -> None:
     )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
 def write_outcomes(outcomes: list[PhotoOutcome], summary: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "photos.jsonl.tmp"
-    tmp.write_text("".join(json.dumps(o.__dict__) + "\n" for o in outcomes))
-    tmp.replace(out / "photos.jsonl")
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1))
-    tmp.replace(out / "summary.json")
+    rows = "".join(json.dumps(o.__dict__) + "\n" for o in outcomes)
+    atomic.write_text(out / "photos.jsonl", rows)
+    atomic.write_text(out / "summary.json", json.dumps(summary, indent=1))
     confusion_png(summary, out / "confusion.png")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wastesort.atomic import replacing
+
 
 def _plt():
     import matplotlib
@@ -29,7 +31,8 @@ def plot_throughput(events: list[dict], sim_seconds: float, out: Path) -> Path:
     ax.legend(loc="upper left")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    with replacing(out) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return out
 
@@ -63,7 +66,8 @@ def _save_plan_view(plt, fig, ax, title: str, out: Path) -> Path:
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    with replacing(out) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return out
 

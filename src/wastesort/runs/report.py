@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wastesort import atomic
+
 from .ledger import Ledger, fraction, rate_per_hour
 
 
@@ -153,8 +155,9 @@ def write_outputs(result: RunResult, out_dir: Path, video=None) -> list[Path]:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [out_dir / "summary.json", out_dir / "lots.jsonl"]
-    files[0].write_text(json.dumps(result.summary, indent=1) + "\n")
-    files[1].write_text("".join(json.dumps(row) + "\n" for row in result.lots))
+    # Whole or not at all: a run killed while writing leaves no half file (`atomic`).
+    atomic.write_text(files[0], json.dumps(result.summary, indent=1) + "\n")
+    atomic.write_text(files[1], "".join(json.dumps(row) + "\n" for row in result.lots))
     files.append(plot_throughput(result.events, result.summary["sim_seconds"],
                                  out_dir / "throughput.png"))  # fmt: skip
     if result.bins:

@@ -8,6 +8,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from wastesort.atomic import replacing
+
 
 class Video:
     def __init__(self, cameras=("overhead", "side"), fps: float = 15.0, size=(320, 240)):
@@ -35,7 +37,9 @@ class Video:
         import imageio.v3 as iio
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        iio.imwrite(path, np.stack(self.frames), fps=self.fps, codec="libx264", macro_block_size=1)
+        with replacing(path) as tmp:
+            iio.imwrite(tmp, np.stack(self.frames), fps=self.fps, codec="libx264",
+                        macro_block_size=1)  # fmt: skip
         return path
 
     def close(self) -> None:
