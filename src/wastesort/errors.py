@@ -14,7 +14,10 @@ class ConfigError(WastesortError):
 
     def __init__(self, field: str, problem: str, source: str | None = None):
         self.field, self.problem = field, problem
-        super().__init__(f"{source + ': ' if source else ''}{field}: {problem}")
+        # A field named in a file can hold a line break or a control character: quoted, the
+        # message stays the one line it promises.
+        shown = field if str(field).isprintable() else repr(field)
+        super().__init__(f"{source + ': ' if source else ''}{shown}: {problem}")
 
 
 class RobotModelMissing(WastesortError):

@@ -7,6 +7,7 @@ of the wrong type are errors that name the field path (`bins[1].size`), never si
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -23,7 +24,10 @@ def read_mapping(path: Path) -> dict[str, Any]:
     """The top-level table of a .toml, .yaml or .yml file."""
     if not path.is_file():
         raise WastesortError(f"{path}: config file not found")
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise WastesortError(f"{path}: not UTF-8 text (byte {e.start})") from None
     try:
         if path.suffix == ".toml":
             data = tomllib.loads(text)
@@ -65,7 +69,13 @@ def _convert(value: Any, tp: Any, name: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(name, f"must be a number, got {value!r}")
-        return float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer past a float's range
+            value = math.inf
+        if not math.isfinite(value):  # no length, speed or angle of a layout is
+            raise ConfigError(name, f"must be a finite number, got {value!r}")
+        return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(name, f"must be an integer, got {value!r}")
