@@ -300,13 +300,16 @@ def read_rows(out: Path) -> list[dict]:
         return []
     _drop_torn_tail(out)
     rows = []
-    for n, line in enumerate(out.read_text().splitlines(), 1):
+    for n, line in enumerate(out.read_bytes().splitlines(), 1):
         if not line.strip():
             continue
         try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
+            row = json.loads(line)
+        except (json.JSONDecodeError, UnicodeDecodeError):
             raise ConfigError("out", f"{out}: line {n} is not JSON") from None
+        if not isinstance(row, dict):
+            raise ConfigError("out", f"{out}: line {n} is not a row (a JSON object)")
+        rows.append(row)
     return rows
 
 

@@ -130,7 +130,14 @@ def load_weights(path: Path = DEFAULT_SCORER) -> np.ndarray:
     """The shipped scorer's weights, or the prior when none ships."""
     if not Path(path).is_file():
         return PRIOR_WEIGHTS
-    model = json.loads(Path(path).read_text())
-    if model.get("features") != list(FEATURES):
-        raise WastesortError(f"{path}: made for features {model.get('features')}, not {FEATURES}")
-    return np.array(model["weights"], float)
+    try:
+        model = json.loads(Path(path).read_bytes())
+        features = model.get("features")
+        weights = np.array(model["weights"], float)
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise WastesortError(f"{path}: not a grasp scorer ({type(e).__name__})") from None
+    if features != list(FEATURES):
+        raise WastesortError(f"{path}: made for features {features}, not {FEATURES}")
+    if weights.shape != (len(FEATURES),) or not np.isfinite(weights).all():
+        raise WastesortError(f"{path}: weights must be {len(FEATURES)} finite numbers")
+    return weights

@@ -78,9 +78,12 @@ def load_residual(path: Path = DEFAULT_RESIDUAL) -> TossResidual:
     if not Path(path).is_file():
         return TossResidual()
     try:
-        ratios = json.loads(Path(path).read_text())["ratios"]
-        if not all(isinstance(v, (int, float)) and v > 0 for v in ratios.values()):
-            raise ValueError("ratios must be numbers > 0")
-    except (ValueError, KeyError, TypeError) as e:
+        ratios = json.loads(Path(path).read_bytes())["ratios"]
+        if not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf")
+            for v in ratios.values()
+        ):
+            raise ValueError("ratios must be finite numbers > 0")
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise WastesortError(f"{path}: not a toss residual table ({e})") from None
     return TossResidual({str(k): float(v) for k, v in ratios.items()})
