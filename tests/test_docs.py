@@ -16,6 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 DOCS = [
     REPO / "README.md",
     REPO / "docs" / "BENCHMARKS.md",
+    REPO / "docs" / "RELIABILITY.md",
     REPO / "docs" / "images" / "README.md",
     REPO / "models" / "MODEL_CARD.md",
     REPO / "models" / "README.md",
