@@ -38,6 +38,7 @@ def test_the_pedestals_run_picks_items_and_puts_each_in_the_bin_it_aims_at(place
     assert s["landed_in_target"] == s["released"] and s["s2_in_target"] == 1.0
     assert s["purity_by_bin"]["bin_collect"] is not None
     assert s["unstable_after_release"] == 0 and s["torque_clipped_seconds"] == 0.0
+    assert s["invariant_violations"] == 0, s["invariants"]
     readies = [e for e in place_run.events if e["event"] == "ready"]
     assert readies and all(e["reached"] and e["seconds"] < 3.0 for e in readies)
     keys = ("items_attempted", "s1_retention", "landing_error_m_median", "sorted_per_hour",
@@ -76,6 +77,7 @@ def test_arc_throws_land_the_items_in_the_bins_of_their_labels_and_the_arm_comes
         assert lot["landing_error_m"] is not None and lot["landing_error_m"] < 0.22
     assert s["unstable_after_release"] == 0 and s["torque_clipped_seconds"] == 0.0
     assert s["landing_error_m_median"] < 0.15 and s["sort_accuracy"] == 1.0
+    assert s["invariant_violations"] == 0, s["invariants"]
     readies = [e for e in toss_run.events if e["event"] == "ready"]
     assert all(e["reached"] and e["seconds"] < 3.0 for e in readies)
 

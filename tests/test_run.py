@@ -50,6 +50,7 @@ def test_the_run_sorts_items_off_the_moving_belt_and_its_books_add_up(toss_run):
     per_hour = 3600 * s["landed_correct"] / s["sim_seconds"]
     assert s["sorted_per_hour"] == pytest.approx(per_hour, 0.01)
     assert abs(s["belt_speed_estimate"] - 0.2) < 0.02  # two looks a second apart, then refined
+    assert s["invariant_violations"] == 0, s["invariants"]
     lots = jsonl(out / "lots.jsonl")
     for lot in lots:
         if lot["fate"] == "sorted":

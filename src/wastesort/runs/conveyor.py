@@ -42,6 +42,7 @@ from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
+from .invariants import Invariants
 from .ledger import EventLog, Ledger, lot_number
 from .report import RunResult, run_result, summarize
 from .schedule import SCHEDULES, choose
@@ -166,6 +167,8 @@ class ConveyorRun:
         self.samples: list[float] = []  # along-belt velocities of items seen twice
         self.prev: Seen | None = None
         self.ledger.keep_up(progress)
+        self.invariants = Invariants(self.st, self.ledger, self.log)
+        self.invariants.keep_up()
 
     def look(self) -> Seen:
         """A look, its tracks given velocities from the previous look, the belt speed refined:
@@ -445,7 +448,7 @@ class ConveyorRun:
         summary["pad_on_item_at_close"] = sum(
             e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
         )
-        summary |= self.eyes.report()
+        summary |= self.eyes.report() | self.invariants.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0)
 
 

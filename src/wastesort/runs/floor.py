@@ -43,6 +43,7 @@ from wastesort.world.taxonomy import KINDS, bin_of
 
 from .collisions import Collisions
 from .eyes import Eyes
+from .invariants import Invariants
 from .ledger import EventLog, FloorFlow, Ledger, fraction, lot_number, median, rate_per_hour
 from .report import RunResult, run_result, summarize
 
@@ -172,6 +173,8 @@ class FloorRun:
                                                                     touched=name))
         st.watchers.append(self.collisions)
         self.ledger.keep_up(progress)
+        self.invariants = Invariants(self.st, self.ledger, self.log)
+        self.invariants.keep_up()
 
     # --- seeing -------------------------------------------------------------------------------
 
@@ -424,7 +427,7 @@ class FloorRun:
         }
         summary = summarize("floor", settings, self.ledger, self.stats, sim_s, wall_s,
                             self.st.drive.servo.demand, extras)  # fmt: skip
-        summary |= self.eyes.report()
+        summary |= self.eyes.report() | self.invariants.report()
         result = run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                             STATE_OF_EVENT, "explore")  # fmt: skip
         result.bins.clear()  # the bins ride on the base: the landing plot has no fixed frame

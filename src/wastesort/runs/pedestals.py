@@ -43,6 +43,7 @@ from wastesort.toss.residual import TossResidual, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
+from .invariants import Invariants
 from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number, median
 from .report import RunResult, run_result, summarize
 from .settings import check_choices, check_length
@@ -160,6 +161,8 @@ class PedestalsRun:
                       "idle_s": 0.0, "unstable_after_release": 0}  # fmt: skip
         self.misses: list[np.ndarray] = []  # where grasps held nothing, as the robot saw it
         self.ledger.keep_up(progress)
+        self.invariants = Invariants(self.st, self.ledger, self.log)
+        self.invariants.keep_up()
         self.at_limit: bool | None = None  # watching from a release: did a joint reach a limit
         st.watchers.append(self._watch_limits)
 
@@ -333,7 +336,7 @@ class PedestalsRun:
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
         summary = summarize("pedestals", settings, self.ledger, self.stats, sim_s, wall_s,
                             demand, extras)  # fmt: skip
-        summary |= self.eyes.report()
+        summary |= self.eyes.report() | self.invariants.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                           STATE_OF_EVENT, "look")  # fmt: skip
 
