@@ -108,6 +108,8 @@ def test_bench_run_takes_the_floor(tmp_path):
     agg = json.loads(p.stdout)
     assert agg["station"] == "floor" and agg["trash"]["items_total"] == 10
     assert "collection_rate_pooled" in agg["trash"] and "coverage" in agg["trash"]
+    trash = agg["trash"]  # the episodes' invariants, pooled
+    assert trash["invariant_violations"] == sum(trash["invariants"].values())
 
 
 def test_tried_out_items_get_another_round_and_phantoms_are_not_learnt():

@@ -137,9 +137,12 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
             out[p][f"{name}_pooled_ci95"] = list(wilson95(k, of))
         # The pedestals' and the floor's own counts.
         for k in ("items_total", "unstable_after_release", "collisions", "first_tries",
-                  "first_tries_held", "held_within_retries"):  # fmt: skip
+                  "first_tries_held", "held_within_retries", "invariant_violations"):  # fmt: skip
             if mine and k in mine[0]:
                 out[p][k] = int(sum(r[k] for r in mine))
+        if mine and "invariants" in mine[0]:  # each invariant's violations over the episodes
+            out[p]["invariants"] = {name: int(sum(r["invariants"][name] for r in mine))
+                                    for name in mine[0]["invariants"]}  # fmt: skip
         if isinstance(cfg, floor.FloorRunConfig):
             out[p] |= {k: mean_ci95([r[k] for r in mine]) for k in FLOOR_MEASURES}
             for name, k, of in (("collection_rate", right, out[p]["items_total"]),
