@@ -41,3 +41,13 @@ def test_a_settled_station_breaks_no_invariant_and_each_broken_one_is_counted():
     assert report["invariant_violations"] == sum(report["invariants"].values()) >= 4
     logged = [e for e in log.events if e["event"] == "invariant_violated"]
     assert {e["invariant"] for e in logged} >= {"joint_speed", "control_not_finite", "books"}
+
+
+def test_an_item_returned_to_the_pool_twice_is_in_it_once():
+    """The catch bin's drain and the books both returned an item dropped into the catch bin:
+    fed twice, it was one item in two lots (conveyor seed 1, 674 violations of `books`)."""
+    st = stations.build("conveyor", station_layout("conveyor"), 1)
+    item = next(i for i in range(len(st.scene.items)) if i not in st.parked)
+    st.park(item)
+    st.park(item)
+    assert st.parked.count(item) == 1

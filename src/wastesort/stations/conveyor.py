@@ -29,6 +29,7 @@ from .stage import (
     add_room,
     add_station_camera,
     drive_arm,
+    park,
     parking_pose,
     run_for,
 )
@@ -151,11 +152,7 @@ class ConveyorStation:
         self.fed.append((float(self.scene.data.time), item))
 
     def park(self, item: int) -> None:
-        """Return an item to the pool: floating out of view, gravity compensated, so a parked item
-        has no contacts and costs the solver nothing."""
-        self.scene.set_item_pose(item, parking_pose(item, self.layout.room_size)[0])
-        self.scene.model.body_gravcomp[self.scene.item_body[item]] = 1.0
-        self.parked.append(item)
+        park(self.scene, self.parked, item, self.layout.room_size)
 
     def step(self) -> None:
         """One physics step with the belt driven, wrapped, fed and drained."""

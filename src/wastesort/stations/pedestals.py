@@ -26,6 +26,7 @@ from .stage import (
     add_room,
     add_station_camera,
     drive_arm,
+    park,
     parking_pose,
     run_for,
 )
@@ -146,10 +147,7 @@ class PedestalsStation:
         return n
 
     def park(self, item: int) -> None:
-        """Return an item to the pool, floating out of view."""
-        self.scene.set_item_pose(item, parking_pose(item, self.layout.room_size)[0])
-        self.scene.model.body_gravcomp[self.scene.item_body[item]] = 1.0
-        self.parked.append(item)
+        park(self.scene, self.parked, item, self.layout.room_size)
 
     def step(self) -> None:
         self.drive.step(self.scene.data)

@@ -90,6 +90,19 @@ def parking_pose(i: int, room: float) -> tuple[np.ndarray, np.ndarray]:
     return p, np.array([1.0, 0, 0, 0])
 
 
+def park(scene: Scene, pool: list[int], item: int, room: float) -> None:
+    """Return an item to a station's pool (`pool`, next first): floating out of view, gravity
+    compensated, so a parked item has no contacts and costs the solver nothing. An item already
+    in the pool stays there once: the conveyor's catch-bin drain and the books may both return
+    an item dropped into the bin, and twice in the pool it would be fed twice, one item in two
+    lots at once."""
+    if item in pool:
+        return
+    scene.set_item_pose(item, parking_pose(item, room)[0])
+    scene.model.body_gravcomp[scene.item_body[item]] = 1.0
+    pool.append(item)
+
+
 def home_arm(scene: Scene, arm: ArmUnit, q_ready: tuple[float, ...] | None = None) -> None:
     """Joints at `q_ready`, or at the Menagerie home keyframe; torques come from the drive."""
     d = scene.data
