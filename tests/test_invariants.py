@@ -44,8 +44,8 @@ def test_a_settled_station_breaks_no_invariant_and_each_broken_one_is_counted():
 
 
 def test_an_item_returned_to_the_pool_twice_is_in_it_once():
-    """The catch bin's drain and the books both returned an item dropped into the catch bin:
-    fed twice, it was one item in two lots (conveyor seed 1, 674 violations of `books`)."""
+    """The catch bin's drain and the books may both return an item dropped into the catch bin;
+    twice in the pool, it would be fed as two lots at once."""
     st = stations.build("conveyor", station_layout("conveyor"), 1)
     item = next(i for i in range(len(st.scene.items)) if i not in st.parked)
     st.park(item)
