@@ -18,7 +18,7 @@ from collections import Counter
 
 import numpy as np
 
-from .ledger import FATES, WATCH_S
+from .ledger import FATES, every_watch
 
 POSITION_SLACK_RAD = 0.02  # MuJoCo's soft joint limits give a little under load
 SPEED_SLACK = 1.10  # a servo tracking a plan at the limit overshoots it by a few per cent
@@ -39,15 +39,7 @@ class Invariants:
 
     def keep_up(self) -> None:
         """Check every WATCH_S of the station's stepping from now on."""
-        steps, every = 0, round(WATCH_S / self.st.scene.model.opt.timestep)
-
-        def watcher():
-            nonlocal steps
-            steps += 1
-            if steps % every == 0:
-                self.check()
-
-        self.st.watchers.append(watcher)
+        every_watch(self.st, self.check)
 
     def violated(self, name: str, **detail) -> None:
         self.counts[name] += 1

@@ -321,17 +321,13 @@ class Ledger:
     def keep_up(self, progress=None) -> None:
         """Watch every WATCH_S of the station's stepping from now on, and tell `progress` the
         simulated seconds as they go."""
-        steps, every = 0, round(WATCH_S / self.st.scene.model.opt.timestep)
 
-        def watcher():
-            nonlocal steps
-            steps += 1
-            if steps % every == 0:
-                self.watch()
-                if progress:
-                    progress(WATCH_S)
+        def watch():
+            self.watch()
+            if progress:
+                progress(WATCH_S)
 
-        self.st.watchers.append(watcher)
+        every_watch(self.st, watch)
 
     def wait_for_landings(self, most_s: float = 3.0) -> None:
         """Let what is in the air come down (at most `most_s`), then settle the books."""
@@ -367,6 +363,19 @@ class Ledger:
 
     def rows(self) -> list[dict]:
         return [asdict(lot) for lot in self.lots]
+
+
+def every_watch(station, call) -> None:
+    """`call()` every WATCH_S of the station's stepping from now on."""
+    steps, every = 0, round(WATCH_S / station.scene.model.opt.timestep)
+
+    def watcher():
+        nonlocal steps
+        steps += 1
+        if steps % every == 0:
+            call()
+
+    station.watchers.append(watcher)
 
 
 def lot_number(lot: Lot | None) -> int | None:
