@@ -238,7 +238,7 @@ def plan_on_cloud(
                 if f.stands_on(rest[g], plane_tol_m)
             ]  # fmt: skip
             if beneath:
-                support = max(beneath, key=lambda pl: float(pl.height(rest[g]).min()) * -1)
+                support = min(beneath, key=lambda pl: float(pl.height(rest[g]).min()))  # nearest
             elif not seen_from.foot_hidden(g, floor):
                 continue
         for o in stacked(rest[g], n[g], support, plane_tol_m, min_height_m):
