@@ -50,7 +50,6 @@ import mujoco
 import numpy as np
 
 from wastesort.motion.control import rotation_error
-from wastesort.motion.limits import LIMITS
 from wastesort.world.robots import ArmUnit
 
 
@@ -114,8 +113,6 @@ class Phase:
 
 BASE_PRIORITY = Phase("base_priority", 1.0, 3.0, 500.0, 50.0)  # paper: w 1 base, 3 arm, 500 N/m
 ARM_PRIORITY = Phase("arm_priority", 5.0, 1.0, 1000.0, 100.0)  # paper: w 5 base, 1 arm, 1000 N/m
-SPEED_SHARE = 0.85  # of each arm joint's datasheet speed, the most eq. (3) may drive it to
-SPEED_HORIZON_S = 0.02  # within this long: a gentle clamp, not a wall at the limit
 
 
 @dataclass(frozen=True)
@@ -188,7 +185,6 @@ class WholeBodyController:
         self.D_adm = np.array(admittance.D_adm, dtype=float)
         self.v_base = np.zeros(3)  # the admittance's state, q̇_v
         self.tau_max, self.v_max = _ctrl_max(model, self.arm_act), _ctrl_max(model, self.base_act)
-        self.qd_max = np.asarray(LIMITS[arm.robot].v_max, float)
         problems = [_torque_motor_problem(model, a) for a in self.arm_act]
         self.not_torque = next((p for p in problems if p), "")  # apply() refuses such arms
         self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
@@ -274,12 +270,6 @@ class WholeBodyController:
         k = self.posture_gain
         qdd0[3:] = k * (self.q_posture - data.qpos[self.qadr]) - 2.0 * np.sqrt(k) * qd[3:]
         qdd = J_bar @ (Lam_inv @ F) + qdd0 - J_bar @ (J @ qdd0)  # J̄_W Λ⁻¹F + N q̈₀
-        # The arm's joints stay under their datasheet speeds, as a real Panda's own controller
-        # enforces (it stops on a command past them): no joint is driven faster than
-        # SPEED_SHARE of its limit within SPEED_HORIZON_S. Far from the limits, eq. (3) as is.
-        room = SPEED_SHARE * self.qd_max
-        qdd[3:] = np.clip(qdd[3:], (-room - qd[3:]) / SPEED_HORIZON_S,
-                          (room - qd[3:]) / SPEED_HORIZON_S)  # fmt: skip
         Gamma = M @ qdd
         # Admittance (1), semi-implicit: M (v⁺ − v)/dt + D v⁺ = Γ_v.
         v = (self.M_adm * self.v_base + dt * Gamma[:3]) / (self.M_adm + dt * self.D_adm)
