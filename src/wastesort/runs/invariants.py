@@ -31,11 +31,9 @@ class Invariants:
     def __init__(self, station, ledger, log):
         self.st, self.ledger, self.log = station, ledger, log
         self.counts: Counter[str] = Counter()
-        drive = station.drive
-        self.limits = drive.servo.limits
+        self.limits = station.drive.servo.limits
         self.tau_max = np.asarray(self.limits.tau_max, float)
-        items = set(int(b) for b in station.scene.item_body)
-        self.item_bodies = items
+        self.item_bodies = {int(b) for b in station.scene.item_body}
 
     def keep_up(self) -> None:
         """Check every WATCH_S of the station's stepping from now on."""
