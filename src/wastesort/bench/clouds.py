@@ -89,12 +89,7 @@ def read_labelled(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
 def between_pads(g: Grasp, p: np.ndarray, hand: HandGeometry) -> np.ndarray:
     """Which points of `p` lie between the grasp's open pads, over their depth: what the pads
     close on."""
-    q = (p - g.position) @ g.X_WG[:3, :3]
-    return (
-        hand.in_pad_band(q)
-        & (np.abs(q[:, 0]) < hand.max_stroke / 2)
-        & (q[:, 2] < hand.pad_reach(hand.max_stroke))
-    )
+    return hand.between_open_pads((p - g.position) @ g.X_WG[:3, :3])
 
 
 def owner_of(g: Grasp, p: np.ndarray, owners: np.ndarray, hand: HandGeometry) -> int:

@@ -129,8 +129,7 @@ def pads_meet_faces(X: np.ndarray, p: np.ndarray, n: np.ndarray, hand: HandGeome
     cos_cone = np.cos(np.radians(CONTACT_CONE_DEG))
     for k, X_WG in enumerate(X):
         q = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
-        reach = hand.pad_reach(hand.max_stroke)
-        inside = hand.in_pad_band(q) & (np.abs(q[:, 0]) < hand.max_stroke / 2) & (q[:, 2] < reach)
+        inside = hand.between_open_pads(q)
         if inside.sum() < 3:
             continue
         x = q[inside, 0]
@@ -431,8 +430,7 @@ def centred(X_WG: np.ndarray, p: np.ndarray, hand: HandGeometry, c: GraspConstra
     that both pads meet a rim or a wall at once rather than one pushing it across the gap; the
     hand as it was where the slid one would collide."""
     q = (p - X_WG[:3, 3]) @ X_WG[:3, :3]
-    inside = hand.in_pad_band(q) & (np.abs(q[:, 0]) < hand.max_stroke / 2)
-    inside &= q[:, 2] < hand.pad_reach(hand.max_stroke)
+    inside = hand.between_open_pads(q)
     if not inside.any():
         return X_WG
     x = q[inside, 0]

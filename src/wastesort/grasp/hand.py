@@ -48,6 +48,15 @@ class HandGeometry:
             p_G[:, 2] > self.reach_open - self.finger_depth
         )
 
+    def between_open_pads(self, p_G: np.ndarray) -> np.ndarray:
+        """Which points (in G) lie between the fully open pads, over their depth: what the pads
+        close on from the whole stroke."""
+        return (
+            self.in_pad_band(p_G)
+            & (np.abs(p_G[:, 0]) < self.max_stroke / 2)
+            & (p_G[:, 2] < self.pad_reach(self.max_stroke))
+        )
+
     def X_WT(self, X_WG: np.ndarray) -> np.ndarray:
         """The TCP site's pose that realises grasp pose X_WG."""
         x = np.asarray(self.closing_in_tcp, float)
