@@ -14,19 +14,42 @@ endif
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: run test lint robots clean
+.PHONY: run test lint robots lock clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install -q -e .
+# Every package comes from a lock of exact versions and hashes; the package itself goes on top with
+# no dependencies of its own, so nothing is resolved anew. The dev lock holds the run lock's pins.
+$(VENV)/.installed: requirements/run.lock pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q --require-hashes -r requirements/run.lock
+	$(BIN)/pip install -q --no-deps -e .
 	touch $@
 
-$(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install -q -e ".[dev]"
+$(VENV)/.installed-dev: requirements/dev.lock pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q --require-hashes -r requirements/dev.lock
+	$(BIN)/pip install -q --no-deps -e .
 	touch $@ $(VENV)/.installed
+
+# The locks are resolved from pyproject.toml for every platform and Python >= 3.11, with the
+# hash of every file of each pinned version; a pin that still fits is kept, so `make lock` after
+# editing the dependencies moves only what it must. LOCK_ARGS=--upgrade (or --upgrade-package
+# NAME) moves pins on. The run lock is constrained by the dev lock: the two never disagree.
+LOCK_TOOL := .venv-lock
+UV_VERSION := 0.13.8
+LOCK_ARGS ?=
+COMPILE = $(LOCK_TOOL)/bin/uv pip compile -q pyproject.toml --universal --python-version 3.11 \
+	--generate-hashes --custom-compile-command "make lock" $(LOCK_ARGS)
+
+$(LOCK_TOOL)/bin/uv:
+	$(PYTHON) -m venv $(LOCK_TOOL)
+	$(LOCK_TOOL)/bin/pip install -q uv==$(UV_VERSION)
+
+lock: | $(LOCK_TOOL)/bin/uv
+	mkdir -p requirements
+	$(COMPILE) --extra dev -o requirements/dev.lock
+	$(COMPILE) -c requirements/dev.lock -o requirements/run.lock
 
 # No prerequisite of its own, so that `run` and `test` install first (left to right) and a
 # test can call it with another BIN.
@@ -44,4 +67,4 @@ test: $(VENV)/.installed-dev robots
 	$(BIN)/pytest -n 2
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(LOCK_TOOL) out
