@@ -9,6 +9,7 @@ import mujoco
 import pytest
 
 from wastesort.bench.episodes import EpisodeBench, settings
+from wastesort.lock import UNLOCKED, installed_lock
 from wastesort.runs.conveyor import RunConfig, run
 from wastesort.tasks import Task, Where, run_tasks
 
@@ -186,22 +187,26 @@ def test_the_bench_pools_each_placements_time_budget_over_its_grasps_tried():
                                                          "close_and_lift": 1.0}  # fmt: skip
     assert out["place"]["seconds_per_grasp_by_state"] == {"to_item": 4.0}
     assert out["toss"]["grasps_attempted"] == 5 and out["toss_over_place"] == 3.0
+    assert out["lock"] == installed_lock()
 
 
 def test_bench_rows_from_another_install_are_not_resumed(tmp_path):
     bench = EpisodeBench(episodes=1)
     mine = settings(bench)
     assert mine["versions"]["mujoco"] == mujoco.__version__
+    assert mine["lock"] == installed_lock() != UNLOCKED
     other = mine | {"versions": mine["versions"] | {"mujoco": "0.0.1"}}
+    unlocked = mine | {"lock": UNLOCKED}
     out = tmp_path / "episodes.jsonl"
     rows = [{"episode": 0, "placement": "toss", "settings": other},
+            {"episode": 0, "placement": "drop", "settings": unlocked},
             {"episode": 0, "placement": "place", "settings": mine}]  # fmt: skip
     out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     ran = []
     tasks = [Task({"episode": 0, "placement": p}, 0, lambda p=p: ran.append(p) or {})
-             for p in ("toss", "place")]  # fmt: skip
+             for p in ("toss", "drop", "place")]  # fmt: skip
     run_tasks(tasks, Where(), out, mine)
-    assert ran == ["toss"]
+    assert ran == ["toss", "drop"]
 
 
 def test_bench_offsets_rejects_a_belt_speed_it_cannot_run():

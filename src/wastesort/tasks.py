@@ -32,12 +32,13 @@ from distributed import WorkerPlugin
 
 from wastesort import atomic
 from wastesort.errors import ConfigError
+from wastesort.lock import installed_lock
 from wastesort.sense.camera import one_render_thread
 
 CLUSTERS = ("slurm", "pbs")
 # A run is deterministic for its seed under one install; physics, IK and trajectories move with
-# these packages' versions, which the dependencies leave free. Rows resume, and benches compare,
-# only under the same ones.
+# these packages' versions. `make` installs them from the lock, but an install need not come from
+# it, so rows record both, and resume, and benches compare, only under the same ones.
 STACK = ("mujoco", "numpy", "scipy", "ruckig", "mink", "onnxruntime")
 # What a row carries that differs from one machine or run to the next, and nothing else does.
 RUN_FIELDS = ("host", "task_seconds")
@@ -50,9 +51,9 @@ def stack_versions() -> dict[str, str]:
 def settings_of(cfg, *free: str) -> dict:
     """What makes two runs' tasks the same, as each row records it: a config dataclass's fields
     but the `free` ones (those that choose tasks, such as a trial count, not what a task is),
-    with the stack's versions."""
+    with the stack's versions and the lock they were installed from (`wastesort.lock`)."""
     return {k: v for k, v in asdict(cfg).items() if k not in free} | {
-        "versions": stack_versions()}
+        "versions": stack_versions(), "lock": installed_lock()}
 
 
 @dataclass(frozen=True)

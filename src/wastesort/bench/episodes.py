@@ -17,6 +17,7 @@ import numpy as np
 from scipy import stats
 
 from wastesort.errors import ConfigError
+from wastesort.lock import installed_lock
 from wastesort.perceive.tracking import fit_offset
 from wastesort.runs import conveyor, floor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
@@ -104,7 +105,7 @@ def aggregate(rows: list[dict], bench: EpisodeBench) -> dict:
                  "throw": getattr(cfg, "throw", None),
                  "belt_speed": getattr(cfg, "belt_speed", None),
                  "feed_rate": getattr(cfg, "feed_rate", None),
-                 "versions": stack_versions(),
+                 "versions": stack_versions(), "lock": installed_lock(),
                  "failed": [{k: r[k] for k in ("episode", "placement", "seed", "error")}
                             for r in failed]}  # fmt: skip
     for p in bench.placements:
