@@ -240,11 +240,12 @@ def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floo
 ):
     """Pulled toward the home pose, the base stands where the pre-grasp wants it and the
     Panda's shoulder meets its stop short of a grasp on the floor 0.95 m ahead; pulled toward
-    the floor posture, the TCP lands on it."""
+    the floor posture, the TCP lands on it, no joint faster than its datasheet speed on the way
+    (the pull from the folded ready pose crosses 2.26 rad of the shoulder)."""
     from wastesort.grasp.candidate import Grasp
     from wastesort.grasp.hand import panda_hand
     from wastesort.motion.wholebody import WholeBodyController
-    from wastesort.skills.whole_body_pick import floor_posture, whole_body_pick
+    from wastesort.skills.whole_body_pick import REACH_TOL_M, floor_posture, whole_body_pick
 
     st = _floor(items=1)
     X = np.eye(4)
@@ -252,11 +253,19 @@ def test_a_reach_to_the_floor_lands_on_its_grasp_with_the_arm_pulled_to_the_floo
     X[:3, 3] = (0.95, 0.0, 0.02)  # the floor within 1 m of the start is clear of items
     posture = floor_posture(st) if floor_pulled else None
     ctl = WholeBodyController(st.scene.model, st.arm, q_posture=posture)
+    v_max = np.asarray(st.drive.servo.limits.v_max)
+    fastest = np.zeros(7)
+
+    def watch():
+        np.maximum(fastest, np.abs(st.drive.state.qd(st.scene.data)) / v_max, out=fastest)
+
+    st.watchers.append(watch)
     out = whole_body_pick(st, ctl, Grasp(X, 0.05, 1.0, "test"), panda_hand())
     if floor_pulled:
         assert out.reached and out.ee_error_m < 0.005
-    else:
-        assert out.ee_error_m > 0.015
+        assert fastest.max() < 1.0, fastest
+    else:  # short of the tolerance the arm-priority phase settles to
+        assert out.ee_error_m > REACH_TOL_M[1]
 
 
 def test_grasps_are_ranked_by_how_near_the_pads_close_to_the_items_mid_height():

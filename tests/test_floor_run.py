@@ -61,10 +61,7 @@ def test_the_robot_explores_picks_and_trashes_with_every_state_logged(small_room
     assert s["grasp_success_with_retries"] >= s["grasp_success_first_try"]
     assert s["collisions"] == 0 and s["coverage"] > 0.5 and s["distance_driven_m"] > 1.0
     assert s["ee_error_mm_median_at_grasp"] < 10.0
-    # The whole-body reach drives the Panda's shoulder past its datasheet speed
-    # (docs/RELIABILITY.md): every other invariant holds.
-    held = {k: v for k, v in s["invariants"].items() if k != "joint_speed"}
-    assert held == dict.fromkeys(held, 0), s["invariants"]
+    assert s["invariant_violations"] == 0, s["invariants"]
     assert sum(s["time_budget_s"].values()) == pytest.approx(s["sim_seconds"], abs=0.05)
     # Every lot in a bin is in the one on the robot's back its material goes to.
     for lot in small_room.lots:

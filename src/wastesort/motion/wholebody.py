@@ -50,6 +50,7 @@ import mujoco
 import numpy as np
 
 from wastesort.motion.control import rotation_error
+from wastesort.motion.limits import LIMITS
 from wastesort.world.robots import ArmUnit
 
 
@@ -168,6 +169,10 @@ class WholeBodyController:
         # motion under base priority (25 gives base shares 0.50 / 0.40, 60 gives 0.54 / 0.45).
         posture_gain: float = 60.0,
         q_posture: np.ndarray | None = None,  # the null space's pull; the arm's home if None
+        # Share of each joint's datasheet speed the posture pull may ask: unsaturated, a pull
+        # across 2.26 rad (the floor's ready pose to its posture) drove Panda joint 2 to 2.2×
+        # its limit within 0.12 s.
+        posture_speed_share: float = 0.5,
     ):
         names = tuple(base_joints) + tuple(arm.joints)
         if len(base_joints) != 3 or len(arm.joints) != 7:
@@ -181,6 +186,8 @@ class WholeBodyController:
         self.link1 = model.jnt_bodyid[model.joint(arm.joints[0]).id]
         self.q_posture = np.array(arm.home if q_posture is None else q_posture, dtype=float)
         self.posture_gain = posture_gain
+        v_max = np.asarray(LIMITS[arm.robot].v_max, float) if arm.robot in LIMITS else np.inf
+        self.posture_v_max = posture_speed_share * v_max
         self.M_adm = np.array(admittance.M_adm, dtype=float)
         self.D_adm = np.array(admittance.D_adm, dtype=float)
         self.v_base = np.zeros(3)  # the admittance's state, q̇_v
@@ -266,9 +273,12 @@ class WholeBodyController:
         lam = 1.0 / np.maximum(np.diag(Lam_inv), 1e-9)  # per-axis apparent inertia
         F = K * e + 2.0 * p.D_ratio * np.sqrt(K * lam) * (V_t - twist)
         J_bar = weighted_pinv(J, M, self.weights)
-        qdd0 = np.zeros(10)  # posture: critically damped pull of the arm to q_posture
-        k = self.posture_gain
-        qdd0[3:] = k * (self.q_posture - data.qpos[self.qadr]) - 2.0 * np.sqrt(k) * qd[3:]
+        qdd0 = np.zeros(10)  # posture: critically damped pull of the arm to q_posture,
+        k = self.posture_gain  # its speed saturated as Khatib's velocity saturation does
+        kd = 2.0 * np.sqrt(k)
+        v_ref = np.clip(k / kd * (self.q_posture - data.qpos[self.qadr]),
+                        -self.posture_v_max, self.posture_v_max)  # fmt: skip
+        qdd0[3:] = kd * (v_ref - qd[3:])
         qdd = J_bar @ (Lam_inv @ F) + qdd0 - J_bar @ (J @ qdd0)  # J̄_W Λ⁻¹F + N q̈₀
         Gamma = M @ qdd
         # Admittance (1), semi-implicit: M (v⁺ − v)/dt + D v⁺ = Γ_v.
