@@ -34,6 +34,16 @@ app.add_typer(bench_app, name="bench")
 console = Console()
 
 STATION_HELP = "conveyor | pedestals | floor"
+FAULT_OPTION = typer.Option(
+    None, "--fault", help="NAME=RATE, repeatable: a fault injected into every run "
+    "(camera_dropout, depth_holes, depth_noise, detector_miss, mislabel, vlm_timeout, "
+    "vlm_garbage, slippery, heavy, belt_jump, base_push; docs/RELIABILITY.md).")
+
+
+def faults_given(texts: list[str] | None) -> tuple:
+    from wastesort.runs.faults import parse_fault
+
+    return tuple(parse_fault(t) for t in texts or ())
 LAYOUT_HELP = "TOML or YAML file of conveyor layout fields (bins, belt, camera, ...)."
 RUN_THROW_DEFAULT = "arc"  # RunConfig.throw
 TOSS_THROW_DEFAULT = "line"  # TossBench.throw
@@ -726,6 +736,7 @@ def run_station(
     vlm_model: str = typer.Option("gpt-4o", help="Model name at the VLM endpoint."),
     vlm_base_url: str | None = typer.Option(None, help="OpenAI-compatible endpoint."),
     vlm_api_key_file: Path | None = VLM_KEY_FILE_OPTION,
+    fault: list[str] | None = FAULT_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """A station sorting closed-loop (the conveyor: what the belt brings; the pedestals: every
@@ -738,13 +749,15 @@ def run_station(
         raise ConfigError("station", f"must be conveyor, pedestals or floor, not {station!r}")
     vlm = VlmSettings(vlm_model, vlm_base_url, vlm_key_file(vlm_api_key_file))
     layout_file = None if config is None else str(config)
+    faults = faults_given(fault)
     if station == "floor":
         from wastesort.runs.floor import FloorRunConfig, run
 
         if placement not in (None, "trash"):
             raise ConfigError("placement", f"the floor robot trashes, not {placement!r}")
         placement = "trash"  # into the bins on its back
-        cfg = FloorRunConfig(seed, minutes, masks, classifier, vlm, layout_file=layout_file)
+        cfg = FloorRunConfig(seed, minutes, masks, classifier, vlm, layout_file=layout_file,
+                             faults=faults)  # fmt: skip
         cameras = ("overview", "head")
     elif station == "pedestals":
         from wastesort.runs.pedestals import PedestalsRunConfig, run
@@ -752,7 +765,8 @@ def run_station(
         placement = placement or "toss"
         cfg = PedestalsRunConfig(placement, throw, minutes, items, classifier, masks,
                                  picker or "antipodal", seed, stream_pool=stream_pool,
-                                 residual=residual, vlm=vlm, layout_file=layout_file)  # fmt: skip
+                                 residual=residual, vlm=vlm, layout_file=layout_file,
+                                 faults=faults)  # fmt: skip
         cameras = ("overview",)
     else:
         from wastesort.runs.conveyor import RunConfig, run
@@ -761,7 +775,7 @@ def run_station(
         cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks,
                         picker or "center", schedule, seed, residual, vlm=vlm,
                         item_velocity=item_velocity, layout_file=layout_file,
-                        throw=throw)  # fmt: skip
+                        throw=throw, faults=faults)  # fmt: skip
         cameras = ("overhead", "side")
     cfg.validate()
     if masks == "model":
@@ -1087,6 +1101,7 @@ def bench_run(
     item_velocity: str = typer.Option("belt", help="belt | own"),
     config: Path | None = typer.Option(None, help=LAYOUT_HELP),
     model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
+    fault: list[str] | None = FAULT_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Episodes of a station's closed loop as Dask tasks, resumable; means with 95 % intervals."""
@@ -1101,24 +1116,26 @@ def bench_run(
             "classifier", "bench run takes detector or oracle; vlm runs one at a time"
         )
     layout_file = None if config is None else str(config)
+    faults = faults_given(fault)
     if station == "floor":
         from wastesort.runs.floor import FloorRunConfig
 
         placement = placement or ["trash"]
         cfg = FloorRunConfig(minutes=minutes, masks=masks, classifier=classifier, items=items,
-                             layout_file=layout_file)  # fmt: skip
+                             layout_file=layout_file, faults=faults)  # fmt: skip
     elif station == "pedestals":
         placement = placement or ["toss", "place"]
         cfg = PedestalsRunConfig(throw=throw, minutes=minutes, items=items, classifier=classifier,
                                  masks=masks, picker=picker or "antipodal",
-                                 stream_pool=stream_pool, layout_file=layout_file)  # fmt: skip
+                                 stream_pool=stream_pool, layout_file=layout_file,
+                                 faults=faults)  # fmt: skip
     else:
         placement = placement or ["toss", "place"]
         cfg = RunConfig(
             minutes=minutes, items=items, belt_speed=belt_speed, feed_rate=feed_rate,
             classifier=classifier,
             masks=masks, picker=picker or "center", schedule=schedule,
-            item_velocity=item_velocity, layout_file=layout_file, throw=throw,
+            item_velocity=item_velocity, layout_file=layout_file, throw=throw, faults=faults,
         )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()
@@ -1131,6 +1148,56 @@ def bench_run(
     model = for_workers(model)
     result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, where, a))
     report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
+
+
+@bench_app.command("faults")
+@user_errors
+def bench_faults(
+    station: str = typer.Option("conveyor", help=STATION_HELP),
+    fault: list[str] | None = typer.Option(
+        None, "--fault", help="A fault to measure (repeatable); every one the station takes if "
+        "none: each at its three rates (docs/RELIABILITY.md)."),
+    episodes: int = typer.Option(3, help="Episodes a cell, the same seeds in every cell."),
+    minutes: float = typer.Option(1.0, help="Simulated minutes per episode."),
+    seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
+    masks: str = typer.Option("model", help="model | truth"),
+    workers: int = typer.Option(1, help=WORKERS_HELP),
+    scheduler: str | None = SCHEDULER_OPTION,
+    cluster: str | None = CLUSTER_OPTION,
+    cluster_config: Path | None = CLUSTER_CONFIG_OPTION,
+    out: Path = typer.Option(Path("out/bench_faults.jsonl"), help="Results, one row a task."),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """The fault table: a station's episodes under each fault at three rates, against the same
+    seeds without faults: items sorted an hour kept, accuracy, invariants."""
+    from wastesort.bench.faults import FaultBench, fault_table
+
+    if station == "floor":
+        from wastesort.runs.floor import FloorRunConfig
+
+        cfg = FloorRunConfig(minutes=minutes, masks=masks)
+    elif station == "pedestals":
+        from wastesort.runs.pedestals import PedestalsRunConfig
+
+        cfg = PedestalsRunConfig(minutes=minutes, masks=masks)
+    elif station == "conveyor":
+        from wastesort.runs.conveyor import RunConfig
+
+        cfg = RunConfig(minutes=minutes, masks=masks)
+    else:
+        raise ConfigError("station", f"must be conveyor, pedestals or floor, not {station!r}")
+    bench = FaultBench(cfg, station, episodes, seed, tuple(fault or ()))
+    bench.validate()
+    where = where_to_run(workers, scheduler, cluster, cluster_config)
+    if masks == "model":
+        from wastesort.perceive.detector import Detector
+
+        Detector(model, threads=1)
+    total = episodes * (1 + len(bench.cells()))
+    model = for_workers(model)
+    result = with_bar("episodes", total, lambda a: fault_table(bench, out, model, where, a))
+    report(result, as_json, f"{station} under faults ({episodes} episodes a cell)")
 
 
 @bench_app.command("tasks")

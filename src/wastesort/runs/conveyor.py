@@ -42,6 +42,7 @@ from wastesort.toss.residual import TossResidual, load_residual
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes, Seen
+from .faults import FaultRate, Faults, check_faults
 from .invariants import Invariants
 from .ledger import EventLog, Ledger, lot_number
 from .report import RunResult, run_result, summarize
@@ -95,6 +96,7 @@ class RunConfig:
     # With the arc: the throw takes over the lift once the tool is this far up (m), instead of
     # waiting for the lift to end; None waits. Other releases always wait.
     lift_handoff_m: float | None = 0.04
+    faults: tuple[FaultRate, ...] = ()  # injected into the run (runs/faults.py)
 
     def layout(self):
         """The station's layout: defaults, then `layout_file`, then the belt speed and feed
@@ -127,6 +129,7 @@ class RunConfig:
         if self.lift_handoff_m is not None and not 0 < self.lift_handoff_m <= LIFT_M:
             raise ConfigError("lift_handoff_m", f"must be in (0, {LIFT_M}] m, got "
                               f"{self.lift_handoff_m}")  # fmt: skip
+        check_faults(self.faults, "conveyor", self.classifier)
         self.layout()  # a missing or bad layout file fails here, before a run starts
 
 
@@ -142,7 +145,9 @@ class ConveyorRun:
         self.t0 = float(self.d.time)
         self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
         self.ledger = Ledger(st, self.log)
-        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm)
+        self.faults = Faults(cfg.faults, cfg.seed, self.log)
+        self.faults.items(st.scene, float(self.d.time))
+        self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, faults=self.faults)
         self.hand = robotiq_2f85()
         self.residual = load_residual() if cfg.residual else TossResidual()
         self.limits, self.noise = toss_limits(st), ReleaseNoise()
@@ -169,6 +174,7 @@ class ConveyorRun:
         self.ledger.keep_up(progress)
         self.invariants = Invariants(self.st, self.ledger, self.log)
         self.invariants.keep_up()
+        self.faults.keep_up(st, belt_estimate=lambda: self.speed)
 
     def look(self) -> Seen:
         """A look, its tracks given velocities from the previous look, the belt speed refined:
@@ -448,7 +454,7 @@ class ConveyorRun:
         summary["pad_on_item_at_close"] = sum(
             e.get("pad_on_item", False) for e in self.log.events if e["event"] == "close"
         )
-        summary |= self.eyes.report() | self.invariants.report()
+        summary |= self.eyes.report() | self.invariants.report() | self.faults.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0)
 
 

@@ -17,6 +17,8 @@ from wastesort.perceive.vlm import VlmClassifier, VlmSettings
 from wastesort.sense.camera import RGBDCamera
 from wastesort.stations.calibration import support_plane
 
+from .faults import Faults
+
 
 @dataclass
 class Seen:
@@ -42,9 +44,11 @@ class Eyes:
         station: str = "conveyor",
         only_kinds: tuple[str, ...] | None = None,
         max_height_m: float = float("inf"),
+        faults: Faults | None = None,
     ):
         """`only_kinds`: the detector names every item one of these (see `Detector`);
-        `max_height_m`: no item stands taller over the support (`PerceptionSettings`)."""
+        `max_height_m`: no item stands taller over the support (`PerceptionSettings`);
+        `faults`: what it injects between the cameras, the masks, the classifier and fusion."""
         sc = st.scene
         cam = st.layout.camera
         self.st = st
@@ -60,6 +64,15 @@ class Eyes:
             self.classifier = VlmClassifier(vlm or VlmSettings())
         else:
             self.classifier = DetectorClassifier()
+        self.faults = faults
+        if faults:
+            clock = lambda: float(sc.data.time)  # noqa: E731
+            if isinstance(self.classifier, VlmClassifier):
+                self.classifier.client = faults.vlm_client(
+                    self.classifier.client, self.classifier.settings.timeout_s, clock
+                )
+            self.masks = faults.masks(self.masks, clock)
+            self.classifier = faults.classifier(self.classifier, clock)
         self.settings = PerceptionSettings(support=support_plane(st, station),
                                            max_height_m=max_height_m)  # fmt: skip
         self.looks = 0
@@ -69,15 +82,17 @@ class Eyes:
     def look(self) -> Seen:
         sc = self.st.scene
         frames = [c.capture(sc.data, sc.geom_item) for c in self.cameras]
-        self.frames = frames  # the last look's, for what else the robot builds from them
-        if len(frames) == 1:
+        if self.faults:
+            frames = self.faults.frames(frames, float(sc.data.time))
+        self.frames = frames  # the last look's (None: lost), for what else the robot builds
+        if len(frames) == 1 and frames[0] is not None:
             self.p_W_eye = frames[0].X_WC[:3, 3].copy()
         seen = perceive(frames, self.masks, self.classifier, self.settings, seed=self.looks)
         self.looks += 1
         tracks, items = [], []
         for o in seen.objects:
             tracks.append(Track(o.p_WO, float(sc.data.time), o.bin.value))
-            items.append(observed_item(o.views[0], frames))
+            items.append(observed_item(o.views[0], [f for f in frames if f is not None]))
         return Seen(tracks, seen.objects, items, float(sc.data.time))
 
     def report(self) -> dict:
@@ -89,3 +104,5 @@ class Eyes:
     def close(self) -> None:
         for c in self.cameras:
             c.close()
+        if self.faults:
+            self.faults.close()

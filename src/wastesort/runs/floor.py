@@ -43,6 +43,7 @@ from wastesort.world.taxonomy import KINDS, bin_of
 
 from .collisions import Collisions
 from .eyes import Eyes
+from .faults import FaultRate, Faults, check_faults
 from .invariants import Invariants
 from .ledger import EventLog, FloorFlow, Ledger, fraction, lot_number, median, rate_per_hour
 from .report import RunResult, run_result, summarize
@@ -99,6 +100,7 @@ class FloorRunConfig:
     placement: str = "trash"
     items: int | None = None  # the room's item count, if not the layout's
     layout_changes: dict = field(default_factory=dict)
+    faults: tuple[FaultRate, ...] = ()  # injected into the run (runs/faults.py)
 
     def layout(self):
         path = None if self.layout_file is None else Path(self.layout_file)
@@ -118,6 +120,7 @@ class FloorRunConfig:
             raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
         if not self.grip_n > 0:
             raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
+        check_faults(self.faults, "floor", self.classifier)
         self.layout().validate()
 
 
@@ -150,9 +153,11 @@ class FloorRun:
         # GarbageNet's detector knows the three materials its bins take: an item named glass
         # was left where it lay (seed 9301).
         carried = {b.bin for b in st.scene.bins}
+        self.faults = Faults(cfg.faults, cfg.seed, self.log)
+        self.faults.items(st.scene, float(self.d.time))
         self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, ("head",), "floor",
                          tuple(k for k in KINDS if bin_of(k) in carried),
-                         ITEM_HEIGHT_AT_MOST_M)  # fmt: skip
+                         ITEM_HEIGHT_AT_MOST_M, self.faults)  # fmt: skip
         self.hand = panda_hand()
         self.ctl = WholeBodyController(st.scene.model, st.arm, q_posture=floor_posture(st))
         lay = st.layout
@@ -175,13 +180,15 @@ class FloorRun:
         self.ledger.keep_up(progress)
         self.invariants = Invariants(self.st, self.ledger, self.log)
         self.invariants.keep_up()
+        self.faults.keep_up(st)
 
     # --- seeing -------------------------------------------------------------------------------
 
     def look(self):
         self.nav.views.append(self.st.base_pose())
         seen = self.eyes.look()
-        self.grid.add(self.eyes.frames[0], self.st.base_pose()[:2], self.r_base + 0.05)
+        if self.eyes.frames[0] is not None:  # a frame lost tells the grid nothing
+            self.grid.add(self.eyes.frames[0], self.st.base_pose()[:2], self.r_base + 0.05)
         for item in seen.items:
             if item >= 0:
                 self.ledger.seen(item)
@@ -427,7 +434,7 @@ class FloorRun:
         }
         summary = summarize("floor", settings, self.ledger, self.stats, sim_s, wall_s,
                             self.st.drive.servo.demand, extras)  # fmt: skip
-        summary |= self.eyes.report() | self.invariants.report()
+        summary |= self.eyes.report() | self.invariants.report() | self.faults.report()
         result = run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                             STATE_OF_EVENT, "explore")  # fmt: skip
         result.bins.clear()  # the bins ride on the base: the landing plot has no fixed frame

@@ -43,6 +43,7 @@ from wastesort.toss.residual import TossResidual, load_residual, residual_path
 from wastesort.world.config_file import station_layout
 
 from .eyes import Eyes
+from .faults import FaultRate, Faults, check_faults
 from .invariants import Invariants
 from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number, median
 from .report import RunResult, run_result, summarize
@@ -109,6 +110,7 @@ class PedestalsRunConfig:
     toss_slack: float = 0.02  # of the throws within this chance of the best, the one soonest
     vlm: VlmSettings = field(default_factory=VlmSettings)
     layout_file: str | None = None  # TOML or YAML of pedestal layout fields, as `render` takes
+    faults: tuple[FaultRate, ...] = ()  # injected into the run (runs/faults.py)
 
     def layout(self):
         path = None if self.layout_file is None else Path(self.layout_file)
@@ -132,6 +134,7 @@ class PedestalsRunConfig:
             raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
+        check_faults(self.faults, "pedestals", self.classifier)
         self.layout()
 
 
@@ -147,8 +150,10 @@ class PedestalsRun:
         self.t0 = float(self.d.time)
         self.log = EventLog(out_dir / "events.jsonl" if out_dir else None)
         self.ledger = Ledger(st, self.log, PedestalFlow(st))
+        self.faults = Faults(cfg.faults, cfg.seed, self.log)
+        self.faults.items(st.scene, float(self.d.time))
         self.eyes = Eyes(st, cfg.masks, cfg.classifier, model, cfg.vlm, SENSING_CAMERAS,
-                         "pedestals")  # fmt: skip
+                         "pedestals", faults=self.faults)  # fmt: skip
         self.hand = robotiq_2f85()
         collect = next(b for b in st.scene.bins if b.name == "bin_collect")
         self.collect, self.collect_target = collect, bin_target(st, collect)
@@ -163,6 +168,7 @@ class PedestalsRun:
         self.ledger.keep_up(progress)
         self.invariants = Invariants(self.st, self.ledger, self.log)
         self.invariants.keep_up()
+        self.faults.keep_up(st)
         self.at_limit: bool | None = None  # watching from a release: did a joint reach a limit
         st.watchers.append(self._watch_limits)
 
@@ -336,7 +342,7 @@ class PedestalsRun:
         sim_s, demand = self.d.time - self.t0, self.st.drive.servo.demand
         summary = summarize("pedestals", settings, self.ledger, self.stats, sim_s, wall_s,
                             demand, extras)  # fmt: skip
-        summary |= self.eyes.report() | self.invariants.report()
+        summary |= self.eyes.report() | self.invariants.report() | self.faults.report()
         return run_result(self.st, self.ledger, self.log.events, summary, self.t0,
                           STATE_OF_EVENT, "look")  # fmt: skip
 
