@@ -184,9 +184,13 @@ def _plain(x):
     return x.tolist() if hasattr(x, "tolist") else str(x)
 
 
+def error_text(error: BaseException) -> str:
+    """An exception as a row records it: its class and its message."""
+    return f"{type(error).__name__}: {error}"
+
+
 def _failed(task: Task, error: BaseException) -> dict:
-    return task.key | {"seed": task.seed, "failed": True,
-                       "error": f"{type(error).__name__}: {error}"}  # fmt: skip
+    return task.key | {"seed": task.seed, "failed": True, "error": error_text(error)}
 
 
 def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:

@@ -68,7 +68,8 @@ def settings(bench: EpisodeBench) -> dict:
     return json.loads(json.dumps(mine))
 
 
-def _one(cfg, episode: int, model: Path | None) -> dict:
+def one_episode(cfg, episode: int, model: Path | None) -> dict:
+    """One run of `cfg`'s closed loop: its summary, with its episode number."""
     return {"episode": episode} | _loop(cfg).run(cfg, model).summary
 
 
@@ -76,7 +77,7 @@ def run_episodes(
     bench: EpisodeBench, out: Path, model: Path | None, where: Where = Where(), progress=None
 ) -> dict:
     bench.validate()
-    tasks = [Task({"episode": i, "placement": p}, bench.seed + i, _one,
+    tasks = [Task({"episode": i, "placement": p}, bench.seed + i, one_episode,
                   (replace(bench.run, placement=p, seed=bench.seed + i), i, model))
              for i in range(bench.episodes) for p in bench.placements]  # fmt: skip
     rows = run_tasks(tasks, where, out, settings(bench), progress)
