@@ -1133,6 +1133,50 @@ def bench_run(
     report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
 
 
+@bench_app.command("soak")
+@user_errors
+def bench_soak(
+    station: str = typer.Option("conveyor", help=STATION_HELP),
+    episodes: int = typer.Option(200, help="Short episodes, one after another in this process."),
+    minutes: float | None = typer.Option(
+        None, help="Simulated minutes per episode (default: conveyor 0.05, pedestals 0.1, "
+        "floor 0.2: a pick or so each)."
+    ),
+    seed: int = typer.Option(7000, help="Episode i runs with seed + i."),
+    placement: str | None = typer.Option(
+        None, help="toss | place | trash (default: the station's first, toss or trash)"
+    ),
+    masks: str = typer.Option("model", help="model | truth"),
+    model: Path = typer.Option(SHIPPED_DETECTOR, help="ONNX detector, with --masks model."),
+    out: Path = typer.Option(
+        Path("out/soak.jsonl"), help="Rows, one per episode as it ends; the memory plot beside "
+        "it (soak_memory.png). A rerun runs every episode again."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
+) -> None:
+    """Episodes in one process: crashes, invariant violations and resident memory after each.
+
+    Exit code 1, with one line saying why, when an episode crashed, an invariant was violated,
+    or the resident memory after the last episode is over 1.10× that after the 20th (half way
+    into a soak of fewer than 40)."""
+    from wastesort.bench.soak import SoakBench, failures, run_soak, soak_config
+
+    bench = SoakBench(episodes, seed, soak_config(station, placement, minutes, masks))
+    bench.validate()
+    if masks == "model":
+        from wastesort.perceive.detector import Detector
+
+        Detector(model, threads=1)  # a missing or broken model fails here, before the soak
+    result = with_bar("soak episodes", episodes,
+                      lambda a: run_soak(bench, out, for_workers(model), a))  # fmt: skip
+    report(result, as_json, f"soak, {station} ({episodes} episodes)",
+           skip=("crashed", "invariants", "versions"))  # fmt: skip
+    why = failures(result)
+    if why:
+        print(f"wastesort: soak failed: {'; '.join(why)}", file=sys.stderr)
+        raise typer.Exit(1)
+
+
 @bench_app.command("tasks")
 @user_errors
 def bench_tasks(
