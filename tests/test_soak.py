@@ -16,9 +16,11 @@ from wastesort.bench.soak import (
     judge_memory,
     memory_plot_path,
     reference_episode,
+    resident_mb,
     run_soak,
 )
 from wastesort.runs.conveyor import RunConfig
+from wastesort.tasks import _malloc_trim, release_memory
 
 
 def wastesort(*args):
@@ -80,6 +82,20 @@ def test_an_episode_that_raises_is_a_crashed_row_and_the_soak_goes_on(tmp_path):
     run_soak(bench, out, tmp_path / "missing.onnx", progress=done_at_start.append)
     assert done_at_start[0] == 0
     assert len(out.read_text().splitlines()) == 2
+
+
+@pytest.mark.skipif(_malloc_trim() is None, reason="a C library without malloc_trim")
+def test_memory_freed_in_small_pieces_stays_resident_until_it_is_released():
+    """What piled up over a soak's episodes (docs/RELIABILITY.md, soak): pieces below malloc's
+    mmap threshold, most freed but some kept among them, so no free top of the heap to give
+    back on its own."""
+    pieces = [np.ones(8192) for _ in range(4000)]  # 64 KB each, 256 MB
+    kept = pieces[9::10]
+    del pieces
+    before = resident_mb()
+    release_memory()
+    assert before - resident_mb() > 150
+    assert len(kept) == 400
 
 
 def test_the_reference_episode_is_the_20th_or_half_way_into_a_short_soak():

@@ -18,6 +18,9 @@ scheduler's allowed failures, then it too gives a failed row.
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import gc
 import json
 import os
 import socket
@@ -193,12 +196,33 @@ def _failed(task: Task, error: BaseException) -> dict:
     return task.key | {"seed": task.seed, "failed": True, "error": error_text(error)}
 
 
+@functools.cache
+def _malloc_trim():
+    """glibc's `malloc_trim`, or None where the C library has none (macOS, musl)."""
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def release_memory() -> None:
+    """Collect the garbage and hand what malloc holds free back to the system. glibc keeps
+    freed pages for reuse, and over many tasks in one process they add up to more than any one
+    task needs, as its heaps fragment (docs/RELIABILITY.md, soak); Dask's nanny has its workers'
+    malloc trim itself (`MALLOC_TRIM_THRESHOLD_`), and the tasks run here get this after each."""
+    gc.collect()
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
 def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
     for t in tasks:
         try:
             yield t, _call(t.fn, t.args)
         except Exception as e:  # the task's own fault: recorded, and the rest go on
             yield t, _failed(t, e)
+        release_memory()
 
 
 # The workers this runner starts keep Dask's sampling profiler off: nothing reads its profiles

@@ -6,8 +6,9 @@ Each episode is `bench run`'s (`one_episode`) with its own seed (the soak's seed
 run by the task runner here, in this process (`Where()`), not on a Dask worker: the worker's
 nanny restarts it at 95 % of its memory limit, which would end the very growth a soak is to
 see, and the worker's own buffers would move its memory. An exception in an episode is that
-episode's crash, recorded in its row; the soak goes on. After each episode the garbage is
-collected and the process's resident memory read.
+episode's crash, recorded in its row; the soak goes on. After each episode the memory it freed
+is released (`release_memory`: the garbage collected, malloc trimmed), as the runner does after
+every task here, and the process's resident memory read.
 
 Memory is bounded when the resident memory after the last episode is within `max_growth` of
 that after the reference episode, the 20th (half way into a soak of fewer than 40:
@@ -22,7 +23,6 @@ with a new one's. A rerun with the same settings runs every episode again and re
 
 from __future__ import annotations
 
-import gc
 import json
 import resource
 import sys
@@ -37,7 +37,15 @@ from wastesort.errors import ConfigError
 from wastesort.runs import floor, pedestals
 from wastesort.runs.conveyor import RunConfig
 from wastesort.runs.settings import check_choices
-from wastesort.tasks import Task, Where, error_text, run_tasks, settings_of, stack_versions
+from wastesort.tasks import (
+    Task,
+    Where,
+    error_text,
+    release_memory,
+    run_tasks,
+    settings_of,
+    stack_versions,
+)
 
 from .episodes import one_episode
 
@@ -99,13 +107,13 @@ def resident_mb() -> float:
 
 def soaked_episode(cfg, episode: int, model: Path | None) -> dict:
     """One episode's row: what it reports, or its crash; then the process's resident memory
-    once the garbage is collected."""
+    once the memory it freed is released, as the runner releases it after every task here."""
     try:
         summary = one_episode(cfg, episode, model)
         row = {"crashed": False} | {k: summary[k] for k in ROW_FIELDS}
     except Exception as e:  # the episode's fault: its row says so, and the soak goes on
         row = {"crashed": True, "error": error_text(e)}
-    gc.collect()
+    release_memory()
     return {"seed": cfg.seed} | row | {"rss_mb": round(resident_mb(), 1)}
 
 
