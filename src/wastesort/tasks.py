@@ -13,7 +13,8 @@ rerun with the same settings runs only the missing keys; once all are in, the fi
 with this bench's rows in key order (rows of other settings kept ahead of them). A task that
 raises gives a failed row with its error and seed, and the rest go on; a rerun runs it again. A
 worker that dies has its task run again on another (Dask's own rescheduling), up to the
-scheduler's allowed failures, then it too gives a failed row.
+scheduler's allowed failures, then it too gives a failed row. Tasks run here give back the
+memory they freed after each (`release_memory`), as Dask's workers do.
 """
 
 from __future__ import annotations
