@@ -13,11 +13,15 @@ rerun with the same settings runs only the missing keys; once all are in, the fi
 with this bench's rows in key order (rows of other settings kept ahead of them). A task that
 raises gives a failed row with its error and seed, and the rest go on; a rerun runs it again. A
 worker that dies has its task run again on another (Dask's own rescheduling), up to the
-scheduler's allowed failures, then it too gives a failed row.
+scheduler's allowed failures, then it too gives a failed row. Tasks run here give back the
+memory they freed after each (`release_memory`), as Dask's workers do.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import gc
 import json
 import os
 import socket
@@ -185,9 +189,33 @@ def _plain(x):
     return x.tolist() if hasattr(x, "tolist") else str(x)
 
 
+def error_text(error: BaseException) -> str:
+    """An exception as a row records it: its class and its message."""
+    return f"{type(error).__name__}: {error}"
+
+
 def _failed(task: Task, error: BaseException) -> dict:
-    return task.key | {"seed": task.seed, "failed": True,
-                       "error": f"{type(error).__name__}: {error}"}  # fmt: skip
+    return task.key | {"seed": task.seed, "failed": True, "error": error_text(error)}
+
+
+@functools.cache
+def _malloc_trim():
+    """glibc's `malloc_trim`, or None where the C library has none (macOS, musl)."""
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def release_memory() -> None:
+    """Collect the garbage and hand what malloc holds free back to the system. glibc keeps
+    freed pages for reuse, and over many tasks in one process they add up to more than any one
+    task needs, as its heaps fragment (docs/RELIABILITY.md, soak); Dask's nanny has its workers'
+    malloc trim itself (`MALLOC_TRIM_THRESHOLD_`), and the tasks run here get this after each."""
+    gc.collect()
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
@@ -196,6 +224,7 @@ def _here(tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
             yield t, _call(t.fn, t.args)
         except Exception as e:  # the task's own fault: recorded, and the rest go on
             yield t, _failed(t, e)
+        release_memory()
 
 
 # The workers this runner starts keep Dask's sampling profiler off: nothing reads its profiles

@@ -22,6 +22,7 @@ from wastesort.perceive.tracking import fit_offset
 from wastesort.runs import conveyor, floor, pedestals
 from wastesort.runs.conveyor import RunConfig, run
 from wastesort.runs.ledger import fraction
+from wastesort.runs.settings import check_choices
 from wastesort.tasks import Task, Where, run_tasks, settings_of, stack_versions, succeeded
 
 from .grasp import wilson95
@@ -36,6 +37,17 @@ FLOOR_MEASURES = ("collection_rate", "grasp_success_first_try", "grasp_success_w
                   "items_per_hour", "coverage", "distance_driven_m",
                   "ee_error_mm_median_at_grasp", "base_share_reach_phase1",
                   "base_share_reach_phase2")  # fmt: skip
+
+
+# Each station's run configuration, by the name the command line gives it.
+RUN_CONFIGS = {"conveyor": RunConfig, "pedestals": pedestals.PedestalsRunConfig,
+               "floor": floor.FloorRunConfig}  # fmt: skip
+
+
+def run_config(station: str, **fields):
+    """A station's run configuration: its defaults, but for `fields`."""
+    check_choices((("station", station, tuple(RUN_CONFIGS)),))
+    return RUN_CONFIGS[station](**fields)
 
 
 def _loop(cfg):
@@ -69,7 +81,8 @@ def settings(bench: EpisodeBench) -> dict:
     return json.loads(json.dumps(mine))
 
 
-def episode_row(cfg, episode: int, model: Path | None) -> dict:
+def one_episode(cfg, episode: int, model: Path | None) -> dict:
+    """One run of `cfg`'s closed loop: its summary, with its episode number."""
     return {"episode": episode} | _loop(cfg).run(cfg, model).summary
 
 
@@ -77,7 +90,7 @@ def run_episodes(
     bench: EpisodeBench, out: Path, model: Path | None, where: Where = Where(), progress=None
 ) -> dict:
     bench.validate()
-    tasks = [Task({"episode": i, "placement": p}, bench.seed + i, episode_row,
+    tasks = [Task({"episode": i, "placement": p}, bench.seed + i, one_episode,
                   (replace(bench.run, placement=p, seed=bench.seed + i), i, model))
              for i in range(bench.episodes) for p in bench.placements]  # fmt: skip
     rows = run_tasks(tasks, where, out, settings(bench), progress)

@@ -20,7 +20,7 @@ from wastesort.runs.faults import KINDS, FaultRate, check_faults
 from wastesort.runs.ledger import fraction
 from wastesort.tasks import Task, Where, run_tasks, settings_of, succeeded
 
-from .episodes import episode_row, mean_ci95
+from .episodes import mean_ci95, one_episode
 from .grasp import wilson95
 
 # Three rates a fault, the lowest the 5 % where the rate is a share or a chance.
@@ -72,7 +72,7 @@ def fault_table(bench: FaultBench, out: Path, model: Path | None, where: Where =
     bench.validate()
     cells = [None, *bench.cells()]
     tasks = [Task({"fault": NONE if c is None else c.name, "rate": 0.0 if c is None else c.rate,
-                   "episode": i}, bench.seed + i, episode_row,
+                   "episode": i}, bench.seed + i, one_episode,
                   (replace(bench.run, seed=bench.seed + i, faults=() if c is None else (c,)),
                    i, model))
              for c in cells for i in range(bench.episodes)]  # fmt: skip
