@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import os
 import sys
 import time
@@ -79,16 +80,69 @@ def with_bar(label: str, total: int, job):
         return job(lambda n: bar.advance(task, n))
 
 
+# Every whole-number option (seeds, counts, sizes) is at most this: numpy's legacy seeds and
+# int32 indices both stop here, and no count of episodes or images comes near it.
+MAX_COUNT = 2**32 - 1
+OUTPUT_PATHS = ("out", "video")  # the path options a command writes; it reads every other one
+
+
+def option_names(fn) -> dict[str, str]:
+    """Each parameter of a command → its option as the user types it, without the dashes
+    (`bin_index` → `bin`, `as_json` → `json`)."""
+    import inspect
+
+    names = {}
+    for name, p in inspect.signature(fn).parameters.items():
+        decls = getattr(p.default, "param_decls", None) or ()
+        longs = [d for d in decls if d.startswith("--")]
+        names[name] = longs[0][2:] if longs else name.replace("_", "-")
+    return names
+
+
+def check_options(options: dict, names: dict[str, str] | None = None) -> None:
+    """What every command asks of its options before it starts: each path it reads exists,
+    each one it writes is not under a regular file, each number is finite. A file given to an
+    option the other options leave unused (`--model` with truth masks) is checked all the same:
+    it is a mistake the user wants to hear of."""
+    for key, value in options.items():
+        name = (names or {}).get(key, key)
+        for v in value if isinstance(value, (list, tuple)) else (value,):
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(name, f"must be a finite number, got {v}")
+            if isinstance(v, int) and not isinstance(v, bool) and not 0 <= v <= MAX_COUNT:
+                raise ConfigError(name, f"must be a whole number from 0 to {MAX_COUNT}, got {v}")
+            if not isinstance(v, Path):
+                continue
+            if key in OUTPUT_PATHS:
+                blocked = next((p for p in v.parents if p.exists() and not p.is_dir()), None)
+                if blocked is not None:
+                    raise ConfigError(name, f"cannot write {str(v)!r}: {str(blocked)!r} is a file")
+            elif not v.exists():
+                raise ConfigError(name, f"no such file or folder: {str(v)!r}")
+            elif key == "model" and v.resolve() != SHIPPED_DETECTOR.resolve():
+                from wastesort.perceive.onnx_model import open_session
+
+                open_session(v, threads=1)  # a model of one's own loads, used or not
+
+
+def one_line(text: str) -> str:
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 def user_errors(fn):
-    """Turn a WastesortError into its one-line message on stderr and exit code 2, and Ctrl-C
-    into one line and 130 (what a long command wrote stays, for the same command to resume)."""
+    """Check the options (`check_options`), then run; turn a WastesortError into its one-line
+    message on stderr and exit code 2, and Ctrl-C into one line and 130 (what a long command
+    wrote stays, for the same command to resume)."""
+
+    names = option_names(fn)
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
+            check_options(kwargs, names)
             return fn(*args, **kwargs)
         except WastesortError as e:
-            print(f"wastesort: {e}", file=sys.stderr)
+            print(f"wastesort: {one_line(str(e))}", file=sys.stderr)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
             print("wastesort: interrupted; the same command resumes", file=sys.stderr)
@@ -443,6 +497,8 @@ def evaluate_each(label: str, inputs: list, evaluate) -> list:
 def photo_detector(model: Path, imgsz: int, conf: float, kinds: str, materials: str):
     from wastesort.perceive.detector import Detector
 
+    if not 0 <= conf <= 1:
+        raise ConfigError("conf", f"must be in [0, 1], got {conf}")
     return Detector(model, imgsz=imgsz, conf=conf, kinds=kinds_model(kinds),
                     materials=materials_model(materials))  # fmt: skip
 
@@ -1032,8 +1088,8 @@ def toss_sweep(
 
     if bin_index not in (0, 1, 2):
         raise ConfigError("bin", f"must be 0, 1 or 2, got {bin_index}")
-    if not scale or min(scale) <= 0:
-        raise ConfigError("scale", "must be > 0")
+    if not scale or not all(0 < k <= 100 for k in scale):
+        raise ConfigError("scale", f"each must be in (0, 100], got {scale}")
     base = ReleaseNoise()
     noises = {
         f"noise x{k:g}": ReleaseNoise(*(k * getattr(base, f) for f in base.__dataclass_fields__))
@@ -1054,12 +1110,13 @@ def fit_toss_residual(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object and nothing else."),
 ) -> None:
     """Fit each kind's flight ratio (real over drag-free speed) from simulated throws."""
+    from wastesort.text_files import read_text
     from wastesort.toss.residual import fit_residual, save_residual
 
     if not data.is_file():
         raise WastesortError(f"{data}: no such file; make it with `wastesort bench toss --out`")
     rows = []
-    for i, line in enumerate(data.read_text().splitlines(), 1):
+    for i, line in enumerate(read_text(data, "data").splitlines(), 1):
         try:
             rows.append(json.loads(line))
         except ValueError as e:
@@ -1287,6 +1344,10 @@ def bench_sim(
     """Speed of physics (× real time, no rendering) and of RGB-D rendering (ms per frame)."""
     from wastesort.bench.sim import measure
 
+    if not 0 < seconds <= 3600:
+        raise ConfigError("seconds", f"must be in (0, 3600], got {seconds}")
+    if not 1 <= frames <= 10_000:
+        raise ConfigError("frames", f"must be in [1, 10000], got {frames}")
     results = [measure(s, seed, seconds, frames) for s in station]
     if as_json:
         print(json.dumps({"stations": [dataclasses.asdict(r) for r in results]}))
@@ -1305,8 +1366,22 @@ def bench_sim(
     console.print(table)
 
 
-def main() -> None:
-    app()
+def main(argv: list[str] | None = None) -> None:
+    """The `wastesort` command: the parser's own errors (an unknown option, a value of the wrong
+    type, a missing one) are one line on stderr and exit code 2, as the commands' are, instead
+    of the usage text and a box; no arguments, or a group without its command, print the help."""
+    try:
+        code = app(args=argv, prog_name="wastesort", standalone_mode=False)
+    except typer._click.exceptions.NoArgsIsHelpError as e:
+        print(e.format_message())
+        code = 0
+    except typer.TyperException as e:
+        print(f"wastesort: {one_line(e.format_message())}", file=sys.stderr)
+        code = 2
+    except typer.Abort:
+        print("wastesort: aborted", file=sys.stderr)
+        code = 130
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from pathlib import Path
 from packaging.markers import InvalidMarker, Marker, UndefinedComparison, UndefinedEnvironmentName
 
 from wastesort.errors import ConfigError
+from wastesort.text_files import read_text
 
 # In a checkout (and an editable install) this file is src/wastesort/lock.py.
 REQUIREMENTS = Path(__file__).resolve().parents[2] / "requirements"
@@ -79,10 +80,7 @@ def _logical_lines(text: str):
 def read_pins(path: Path) -> tuple[Pin, ...]:
     """Every pin of the lock at `path`; a line that is not `name==version [; marker]` with its
     hashes is a ConfigError naming the file and line."""
-    try:
-        text = Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError("lock", f"cannot be read ({e.__class__.__name__})", str(path)) from None
+    text = read_text(path, "lock")
     pins = []
     for number, line in _logical_lines(text):
         head = _HASH.sub("", line).strip()

@@ -38,6 +38,7 @@ from wastesort import atomic
 from wastesort.errors import ConfigError
 from wastesort.lock import installed_lock
 from wastesort.sense.camera import one_render_thread
+from wastesort.text_files import read_text
 
 CLUSTERS = ("slurm", "pbs")
 # A run is deterministic for its seed under one install; physics, IK and trajectories move with
@@ -60,6 +61,25 @@ def settings_of(cfg, *free: str) -> dict:
         "versions": stack_versions(), "lock": installed_lock()}
 
 
+MOST_LOCAL_WORKERS = 256  # worker processes on one machine; a cluster may have any number
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")  # the transports Dask's scheduler listens on
+
+
+def check_address(address: str) -> None:
+    """SCHEME://HOST:PORT, checked before anything connects (a host name that is not one would
+    be looked up, and a wrong address waits out Dask's connect timeout)."""
+    from urllib.parse import urlsplit
+
+    problem = f"an address such as tcp://HOST:PORT, not {address!r}"
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError:
+        raise ConfigError("scheduler", problem) from None
+    if parts.scheme not in SCHEMES or not parts.hostname or port is None or not port > 0:
+        raise ConfigError("scheduler", problem)
+
+
 @dataclass(frozen=True)
 class Where:
     """Where the tasks run. `workers` counts the local cluster's processes; with a scheduler or
@@ -73,11 +93,13 @@ class Where:
     def validate(self) -> None:
         if self.workers < 1:
             raise ConfigError("workers", f"must be >= 1, got {self.workers}")
+        if self.scheduler is None and self.cluster is None and self.workers > MOST_LOCAL_WORKERS:
+            raise ConfigError("workers", f"at most {MOST_LOCAL_WORKERS} on this machine, got "
+                              f"{self.workers}")  # fmt: skip
         if self.scheduler is not None and self.cluster is not None:
             raise ConfigError("scheduler", "give --scheduler or --cluster, not both")
-        if self.scheduler is not None and "://" not in self.scheduler:
-            raise ConfigError("scheduler", f"an address such as tcp://HOST:PORT, not "
-                              f"{self.scheduler!r}")  # fmt: skip
+        if self.scheduler is not None:
+            check_address(self.scheduler)
         if self.cluster is not None:
             if self.cluster not in CLUSTERS:
                 raise ConfigError("cluster", f"unknown {self.cluster!r}; known: "
@@ -120,7 +142,7 @@ def cluster_settings(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError("cluster-config", f"{path}: no such file")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.safe_load(read_text(path, "cluster-config"))
     except yaml.YAMLError as e:
         raise ConfigError("cluster-config", f"not YAML ({str(e).splitlines()[0]})",
                           str(path)) from None  # fmt: skip

@@ -29,6 +29,7 @@ from wastesort.perceive.detector import Detector
 from wastesort.perceive.fusion import overlap
 from wastesort.perceive.oracle import GroundTruthMasks
 from wastesort.perceive.pipeline import PerceptionSettings, by_nearness, perceive
+from wastesort.runs.settings import check_grip
 from wastesort.sense.cloud import scene_points
 from wastesort.sense.snapshot import capture_all
 from wastesort.skills.pick import UNREACHABLE, pick
@@ -69,8 +70,7 @@ class GraspBench:
             raise ConfigError("trials", f"must be >= 1, got {self.trials}")
         if self.masks not in ("model", "truth"):
             raise ConfigError("masks", "must be model or truth")
-        if not self.force_n > 0:
-            raise ConfigError("force_n", f"must be > 0, got {self.force_n}")
+        check_grip("force", self.force_n, "2f85")
         if self.objects not in OBJECTS:
             raise ConfigError("objects", f"must be {' or '.join(OBJECTS)}, got {self.objects!r}")
 

@@ -20,6 +20,7 @@ from wastesort.errors import ConfigError
 from wastesort.grasp.hand import robotiq_2f85
 from wastesort.runs.conveyor import THROWS
 from wastesort.runs.ledger import median
+from wastesort.runs.settings import check_grip
 from wastesort.skills.arc_throw import arc_toss, arcs_for
 from wastesort.skills.pick import pick
 from wastesort.skills.throw import bin_target, toss, toss_limits, tosses_for
@@ -44,8 +45,7 @@ class TossBench:
             raise ConfigError("throw", f"unknown {self.throw!r}; known: {', '.join(THROWS)}")
         if self.trials < 1:
             raise ConfigError("trials", f"must be >= 1, got {self.trials}")
-        if not self.grip_n > 0:
-            raise ConfigError("grip_n", f"must be > 0, got {self.grip_n}")
+        check_grip("grip", self.grip_n, "2f85")
 
 
 def trial(cfg: TossBench, index: int, residual: TossResidual) -> dict:

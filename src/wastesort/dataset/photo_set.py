@@ -33,6 +33,7 @@ from wastesort.dataset.formats import (
 from wastesort.dataset.photos import Photo, read_photo
 from wastesort.errors import WastesortError
 from wastesort.tasks import Task, Where, run_tasks
+from wastesort.text_files import read_text
 from wastesort.world.taxonomy import Material
 
 STAND_IN_KIND = {
@@ -196,7 +197,7 @@ def read_split_lists(lists: list[str]) -> dict[str, str] | None:
         f = Path(path)
         if not f.is_file():
             raise WastesortError(f"{f}: not found")
-        for line in f.read_text().splitlines():
+        for line in read_text(f, "split").splitlines():
             if line.strip():
                 splits[line.split()[0]] = split
     return splits

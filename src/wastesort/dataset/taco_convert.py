@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wastesort.errors import WastesortError
+from wastesort.text_files import read_text
 from wastesort.world.taco import taco_kind
 from wastesort.world.taxonomy import KINDS
 
@@ -29,7 +30,7 @@ class ConvertResult:
 
 def convert(annotations: Path, images_dir: Path, out: Path) -> ConvertResult:
     try:
-        coco = json.loads(annotations.read_text())
+        coco = json.loads(read_text(annotations, "annotations"))
         cats = {c["id"]: c["name"] for c in coco["categories"]}
         images = {im["id"]: im for im in coco["images"]}
         anns = coco["annotations"]

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from wastesort.errors import WastesortError
+from wastesort.text_files import read_text
 
 FEATURES = (
     "points",  # how many cloud points lie between the pads (log)
@@ -96,7 +97,7 @@ def load_outcomes(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if not Path(path).is_file():
         raise WastesortError(f"{path}: no such file; make it with `wastesort grasp-data`")
     X, y = [], []
-    for i, line in enumerate(Path(path).read_text().splitlines(), 1):
+    for i, line in enumerate(read_text(path, "data").splitlines(), 1):
         try:
             row = json.loads(line)
             if row.get("features") is None:

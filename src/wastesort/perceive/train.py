@@ -17,6 +17,8 @@ from pathlib import Path
 
 from wastesort.errors import ConfigError, WastesortError
 
+MOST_HOURS = 1000.0  # a cap on training's wall time beyond which no cap is meant
+
 
 @dataclass(frozen=True)
 class TrainResult:
@@ -96,10 +98,18 @@ def train(
     sets = [data] if isinstance(data, Path) else list(data)
     if epochs < 1:
         raise ConfigError("epochs", f"must be >= 1, got {epochs}")
-    if imgsz % 32:
+    if imgsz < 32 or imgsz % 32:
         raise ConfigError("imgsz", f"must be a multiple of 32, got {imgsz}")
+    if batch < 1:
+        raise ConfigError("batch", f"must be >= 1, got {batch}")
+    if hours is not None and not 0 < hours <= MOST_HOURS:
+        raise ConfigError("hours", f"must be in (0, {MOST_HOURS}], got {hours}")
     if model.endswith(".pt") and not Path(model).is_file():
         raise WastesortError(f"{model}: checkpoint not found")
+    for d in sets:  # before the extra is looked for: a wrong folder is the first thing to say
+        if not ((d / "data.yaml").is_file() or (d / "train").is_dir()):
+            raise ConfigError("data", f"{d}: not a set made by `wastesort dataset` or "
+                              "`wastesort kind-crops`")  # fmt: skip
     _offline_ultralytics(workdir.resolve())
     try:
         from ultralytics import YOLO, settings

@@ -26,6 +26,7 @@ from wastesort.dataset.kind_crops import jittered_box
 from wastesort.errors import ConfigError, WastesortError
 from wastesort.perceive.kind_crops import item_crop
 from wastesort.perceive.material_classifier import MATERIALS
+from wastesort.perceive.train import MOST_HOURS
 from wastesort.world.taxonomy import KIND_MATERIAL
 
 # EfficientNet-Lite's own input scaling (its TensorFlow original's 127 / 128), inside the graph.
@@ -55,6 +56,8 @@ class MaterialTrainSpec:
         for name in ("epochs", "batch", "renders_per_set"):
             if getattr(self, name) < 1:
                 raise ConfigError(name, f"must be >= 1, got {getattr(self, name)}")
+        if self.hours is not None and not 0 < self.hours <= MOST_HOURS:
+            raise ConfigError("hours", f"must be in (0, {MOST_HOURS}], got {self.hours}")
         for d in self.photo_sets:
             if not (d / "photos.jsonl").is_file():
                 raise WastesortError(f"{d / 'photos.jsonl'}: not found; make it with photo-set")

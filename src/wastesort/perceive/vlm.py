@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from wastesort.errors import ConfigError
 from wastesort.sense.camera import RGBDFrame
+from wastesort.text_files import read_text
 from wastesort.world.taxonomy import Material
 
 from .detector import Detection
@@ -62,6 +63,15 @@ class VlmSettings:
     concurrency: int = 4
     crop_margin: float = 0.15  # of the box size, on each side, so the object's outline shows
     confidence: float = 0.9  # vote weight of a valid answer; a VLM gives no calibrated score
+
+    def __post_init__(self) -> None:
+        from urllib.parse import urlsplit
+
+        if self.base_url is not None:
+            url = urlsplit(self.base_url)
+            if url.scheme not in ("http", "https") or not url.netloc:
+                raise ConfigError("vlm-base-url", f"an http(s) URL such as "
+                                  f"http://127.0.0.1:8000/v1, not {self.base_url!r}")  # fmt: skip
 
 
 @dataclass
@@ -108,10 +118,7 @@ def api_key(settings: VlmSettings) -> str | None:
     if settings.api_key_file is None:
         return os.environ.get("OPENAI_API_KEY")
     path = Path(settings.api_key_file)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError("vlm_api_key_file", f"{path}: cannot read ({type(e).__name__})") from None
+    lines = read_text(path, "vlm_api_key_file").splitlines()
     if not lines or not lines[0].strip():
         raise ConfigError("vlm_api_key_file", f"{path}: empty; put the key on its first line")
     return lines[0].strip()

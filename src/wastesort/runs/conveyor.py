@@ -47,7 +47,7 @@ from .invariants import Invariants
 from .ledger import EventLog, Ledger, lot_number
 from .report import RunResult, run_result, summarize
 from .schedule import SCHEDULES, choose
-from .settings import check_choices, check_length
+from .settings import check_choices, check_grip, check_length
 
 PLACEMENTS = ("toss", "place")
 THROWS = ("line", "arc")  # the conveyor paper's move_L toss, or a release at a joint move's end
@@ -118,14 +118,16 @@ class RunConfig:
             )
         )
         check_length(self.minutes, self.items)
+        check_grip("grip_n", self.grip_n, "2f85")
         if not 0 < self.belt_speed <= 0.6:
             raise ConfigError("belt_speed", f"must be in (0, 0.6] m/s, got {self.belt_speed}")
         if not 0 <= self.max_occluded <= 1:
             raise ConfigError("max_occluded", f"must be in [0, 1], got {self.max_occluded}")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
-        if self.feed_rate < 0:
-            raise ConfigError("feed_rate", f"must be >= 0, got {self.feed_rate}")
+        if not 0 <= self.feed_rate <= 10:
+            raise ConfigError("feed_rate", f"must be in [0, 10] items a second, got "
+                              f"{self.feed_rate}")  # fmt: skip
         if self.lift_handoff_m is not None and not 0 < self.lift_handoff_m <= LIFT_M:
             raise ConfigError("lift_handoff_m", f"must be in (0, {LIFT_M}] m, got "
                               f"{self.lift_handoff_m}")  # fmt: skip

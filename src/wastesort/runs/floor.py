@@ -47,6 +47,7 @@ from .faults import FaultRate, Faults, check_faults
 from .invariants import Invariants
 from .ledger import EventLog, FloorFlow, Ledger, fraction, lot_number, median, rate_per_hour
 from .report import RunResult, run_result, summarize
+from .settings import check_grip, check_length
 
 STATE_OF_EVENT = {
     "explore": "explore",
@@ -116,10 +117,8 @@ class FloorRunConfig:
             raise ConfigError(
                 "classifier", f"must be detector, vlm or oracle, got {self.classifier!r}"
             )
-        if not self.minutes > 0:
-            raise ConfigError("minutes", f"must be > 0, got {self.minutes}")
-        if not self.grip_n > 0:
-            raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
+        check_length(self.minutes, None)
+        check_grip("grip_n", self.grip_n, "franka_hand")
         check_faults(self.faults, "floor", self.classifier)
         self.layout().validate()
 

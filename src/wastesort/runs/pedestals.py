@@ -47,7 +47,7 @@ from .faults import FaultRate, Faults, check_faults
 from .invariants import Invariants
 from .ledger import EventLog, Ledger, PedestalFlow, fraction, lot_number, median
 from .report import RunResult, run_result, summarize
-from .settings import check_choices, check_length
+from .settings import check_choices, check_grip, check_length
 
 PLACEMENTS = ("toss", "place")  # throw into the bin of its material, or put into the collection
 THROWS = ("arc", "keyframes")  # our release-state arc, or DrakeSort's keyframed line
@@ -130,8 +130,7 @@ class PedestalsRunConfig:
         check_length(self.minutes, self.items)
         if self.stream_pool < 0:
             raise ConfigError("stream_pool", f"must be >= 0, got {self.stream_pool}")
-        if not self.grip_n > 0:
-            raise ConfigError("grip_n", f"must be > 0 N, got {self.grip_n}")
+        check_grip("grip_n", self.grip_n, "2f85")
         if not 0 < self.speed_fraction <= 1:
             raise ConfigError("speed_fraction", f"must be in (0, 1], got {self.speed_fraction}")
         check_faults(self.faults, "pedestals", self.classifier)
