@@ -24,6 +24,7 @@ from wastesort.cli import app, main
 
 OUTPUTS = {"out", "video"}  # Path options a command writes; every other Path is read
 NEVER_WRONG = {"vlm_model", "help"}  # any text is a model name
+ONE_OF_NEEDED = {(("train-materials",), "renders")}  # photos or renders: given as if required
 SECONDS_PER_LINE = 30  # a line that runs this long was taken as good: a failure
 LINES = int(os.environ.get("WASTESORT_FUZZ_LINES", "200"))  # per command
 
@@ -175,7 +176,7 @@ def wrong_lines(draw, path: tuple[str, ...], files: Files) -> tuple[list[str], l
             argv.append(option)
             names.append(option)
     for n, p in enumerate(command.params):
-        if p.required and p.name not in wronged:
+        if (p.required or (path, p.name) in ONE_OF_NEEDED) and p.name not in wronged:
             good = _good_required(p, files, n)
             argv += good if p.param_type_name == "argument" else [p.opts[0], *good]
             names += [*p.opts, p.name, *good]
@@ -188,9 +189,6 @@ def _alarm(signum, frame):
 
 def run_main(argv: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
-    if os.environ.get("FUZZ_TRACE"):
-        with open(os.environ["FUZZ_TRACE"], "a") as f:
-            f.write(repr(argv) + "\n")
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.alarm(SECONDS_PER_LINE)
     try:

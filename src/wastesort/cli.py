@@ -818,18 +818,20 @@ def run_station(
     elif station == "pedestals":
         from wastesort.runs.pedestals import PedestalsRunConfig, run
 
-        placement = placement or "toss"
+        placement = "toss" if placement is None else placement
+        picker = "antipodal" if picker is None else picker
         cfg = PedestalsRunConfig(placement, throw, minutes, items, classifier, masks,
-                                 picker or "antipodal", seed, stream_pool=stream_pool,
+                                 picker, seed, stream_pool=stream_pool,
                                  residual=residual, vlm=vlm, layout_file=layout_file,
                                  faults=faults)  # fmt: skip
         cameras = ("overview",)
     else:
         from wastesort.runs.conveyor import RunConfig, run
 
-        placement = placement or "toss"
+        placement = "toss" if placement is None else placement
+        picker = "center" if picker is None else picker
         cfg = RunConfig(placement, minutes, items, belt_speed, feed_rate, classifier, masks,
-                        picker or "center", schedule, seed, residual, vlm=vlm,
+                        picker, schedule, seed, residual, vlm=vlm,
                         item_velocity=item_velocity, layout_file=layout_file,
                         throw=throw, faults=faults)  # fmt: skip
         cameras = ("overhead", "side")
@@ -871,9 +873,11 @@ def move_demo(
     from wastesort.runs.move_demo import DEMO_CAMERA, DEMOS, Recorder
     from wastesort.world.config_file import station_layout
 
+    if not 1 <= fps <= 240:
+        raise ConfigError("fps", f"must be in [1, 240], got {fps}")
     layout = station_layout(station)
     st = stations.build(station, layout, seed)
-    camera = camera or DEMO_CAMERA[station]
+    camera = DEMO_CAMERA[station] if camera is None else camera
     if camera not in st.scene.cameras:
         raise ConfigError(
             "camera", f"unknown camera {camera!r}; known: {', '.join(st.scene.cameras)}"
@@ -1183,7 +1187,7 @@ def bench_run(
     elif station == "pedestals":
         placement = placement or ["toss", "place"]
         cfg = PedestalsRunConfig(throw=throw, minutes=minutes, items=items, classifier=classifier,
-                                 masks=masks, picker=picker or "antipodal",
+                                 masks=masks, picker="antipodal" if picker is None else picker,
                                  stream_pool=stream_pool, layout_file=layout_file,
                                  faults=faults)  # fmt: skip
     else:
@@ -1191,7 +1195,7 @@ def bench_run(
         cfg = RunConfig(
             minutes=minutes, items=items, belt_speed=belt_speed, feed_rate=feed_rate,
             classifier=classifier,
-            masks=masks, picker=picker or "center", schedule=schedule,
+            masks=masks, picker="center" if picker is None else picker, schedule=schedule,
             item_velocity=item_velocity, layout_file=layout_file, throw=throw, faults=faults,
         )  # fmt: skip
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)

@@ -10,12 +10,14 @@ is the user's error (exit 2).
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from wastesort.errors import ConfigError, WastesortError
+from wastesort.text_files import read_text
 from wastesort.world.taxonomy import Material
 
 PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
@@ -76,15 +78,15 @@ def _from_csv(labels: Path) -> list[Photo]:
     if not labels.is_file():
         raise WastesortError(f"{labels}: not found")
     photos = []
-    with labels.open(newline="") as f:
-        for line, row in enumerate(csv.reader(f), start=1):
-            if not row or row[0].startswith("#") or (line == 1 and row[0].lower() == "path"):
-                continue
-            if len(row) < 2:
-                raise ConfigError(f"line {line}", "expected path,material", str(labels))
-            path = Path(row[0])
-            path = path if path.is_absolute() else labels.parent / path
-            photos.append(Photo(path, material_named(row[1], f"{labels}: line {line}")))
+    rows = csv.reader(io.StringIO(read_text(labels, "labels"), newline=""))
+    for line, row in enumerate(rows, start=1):
+        if not row or row[0].startswith("#") or (line == 1 and row[0].lower() == "path"):
+            continue
+        if len(row) < 2:
+            raise ConfigError(f"line {line}", "expected path,material", str(labels))
+        path = Path(row[0])
+        path = path if path.is_absolute() else labels.parent / path
+        photos.append(Photo(path, material_named(row[1], f"{labels}: line {line}")))
     return photos
 
 
