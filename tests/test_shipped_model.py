@@ -119,7 +119,7 @@ def test_eval_detector_scores_the_shipped_model_on_a_fresh_set(tmp_path):
     # Found and outlined, whatever the kind: what the recall test asks, as an average precision.
     assert got["box_map50_any_kind"] >= 0.6 and got["mask_map75_any_kind"] > 0.2
     missing = wastesort("eval-detector", "--data", str(tmp_path / "none"), "--json")
-    assert missing.returncode == 2 and "coco_test.json" in missing.stderr
+    assert missing.returncode == 2 and str(tmp_path / "none") in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1
 
 

@@ -87,15 +87,15 @@ OUTPUT_PATHS = ("out", "video")  # the path options a command writes; it reads e
 
 
 def option_names(fn) -> dict[str, str]:
-    """Each parameter of a command → its option as the user types it, without the dashes
-    (`bin_index` → `bin`, `as_json` → `json`)."""
+    """Each parameter of a command → its option as the user types it, named as the settings'
+    fields are (`bin_index` → `bin`, `vlm_api_key_file` as it is, `as_json` → `json`)."""
     import inspect
 
     names = {}
     for name, p in inspect.signature(fn).parameters.items():
         decls = getattr(p.default, "param_decls", None) or ()
         longs = [d for d in decls if d.startswith("--")]
-        names[name] = longs[0][2:] if longs else name.replace("_", "-")
+        names[name] = longs[0][2:].replace("-", "_") if longs else name
     return names
 
 
@@ -163,6 +163,20 @@ CLUSTER_CONFIG_OPTION = typer.Option(
     None, help="YAML for --cluster: cores, memory, walltime, jobs, queue, … "
     "(docs/cluster.example.yaml)."
 )
+
+
+def episodes_under_a_bar(masks: str, model: Path, total: int, as_json: bool, title: str,
+                         job) -> None:  # fmt: skip
+    """Load the detector here first where the masks come from it, so a bad model fails before
+    any episode starts; then `job(model as the workers find it, advance)` under a progress bar,
+    and its result reported."""
+    if masks == "model":
+        from wastesort.perceive.detector import Detector
+
+        Detector(model, threads=1)
+    worker_model = for_workers(model)
+    result = with_bar("episodes", total, lambda advance: job(worker_model, advance))
+    report(result, as_json, title)
 
 
 def for_workers(model: Path) -> Path | None:
@@ -1201,14 +1215,9 @@ def bench_run(
     bench = EpisodeBench(episodes, seed, tuple(placement), cfg)
     bench.validate()
     where = where_to_run(workers, scheduler, cluster, cluster_config)
-    if masks == "model":
-        from wastesort.perceive.detector import Detector
-
-        Detector(model, threads=1)
-    total = episodes * len(placement)
-    model = for_workers(model)
-    result = with_bar("episodes", total, lambda a: run_episodes(bench, out, model, where, a))
-    report(result, as_json, f"{station} episodes ({episodes} × {', '.join(placement)})")
+    episodes_under_a_bar(masks, model, episodes * len(placement), as_json,
+                         f"{station} episodes ({episodes} × {', '.join(placement)})",
+                         lambda m, a: run_episodes(bench, out, m, where, a))  # fmt: skip
 
 
 @bench_app.command("faults")
@@ -1239,14 +1248,9 @@ def bench_faults(
     bench = FaultBench(cfg, station, episodes, seed, tuple(fault or ()))
     bench.validate()
     where = where_to_run(workers, scheduler, cluster, cluster_config)
-    if masks == "model":
-        from wastesort.perceive.detector import Detector
-
-        Detector(model, threads=1)
-    total = episodes * (1 + len(bench.cells()))
-    model = for_workers(model)
-    result = with_bar("episodes", total, lambda a: fault_table(bench, out, model, where, a))
-    report(result, as_json, f"{station} under faults ({episodes} episodes a cell)")
+    episodes_under_a_bar(masks, model, episodes * (1 + len(bench.cells())), as_json,
+                         f"{station} under faults ({episodes} episodes a cell)",
+                         lambda m, a: fault_table(bench, out, m, where, a))  # fmt: skip
 
 
 @bench_app.command("soak")
