@@ -80,6 +80,10 @@ def with_bar(label: str, total: int, job):
         return job(lambda n: bar.advance(task, n))
 
 
+# The models that ship with the package load as the commands use them; a user's own is loaded
+# once more up front.
+SHIPPED_MODELS = {m.resolve() for m in (SHIPPED_DETECTOR, SHIPPED_PHOTO_DETECTOR,
+                                        SHIPPED_KINDS_MODEL, SHIPPED_MATERIALS_MODEL)}  # fmt: skip
 # Every whole-number option (seeds, counts, sizes) is at most this: numpy's legacy seeds and
 # int32 indices both stop here, and no count of episodes or images comes near it.
 MAX_COUNT = 2**32 - 1
@@ -119,7 +123,7 @@ def check_options(options: dict, names: dict[str, str] | None = None) -> None:
                     raise ConfigError(name, f"cannot write {str(v)!r}: {str(blocked)!r} is a file")
             elif not v.exists():
                 raise ConfigError(name, f"no such file or folder: {str(v)!r}")
-            elif key == "model" and v.resolve() != SHIPPED_DETECTOR.resolve():
+            elif key == "model" and v.resolve() not in SHIPPED_MODELS:
                 from wastesort.perceive.onnx_model import open_session
 
                 open_session(v, threads=1)  # a model of one's own loads, used or not
