@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from wastesort.errors import ConfigError, WastesortError
+from wastesort.text_files import read_text
 from wastesort.world.layouts import LAYOUTS
 
 
@@ -24,10 +25,7 @@ def read_mapping(path: Path) -> dict[str, Any]:
     """The top-level table of a .toml, .yaml or .yml file."""
     if not path.is_file():
         raise WastesortError(f"{path}: config file not found")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise WastesortError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    text = read_text(path, "config")
     try:
         if path.suffix == ".toml":
             data = tomllib.loads(text)
