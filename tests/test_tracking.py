@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from wastesort.perceive.tracking import (
+    BeltSpeed,
     Track,
     estimate_belt_speed,
     fit_offset,
@@ -67,3 +68,50 @@ def test_tracks_take_their_own_velocity_from_the_previous_look():
     assert np.allclose(now[0].v_W, v)
     assert np.allclose(now[1].v_W, rolling)
     assert now[2].v_W is None  # no earlier sighting: it rides at the belt's speed
+
+
+def _looks(speeds, rng, n=6, dt=1.5, stuck=False):
+    """Tracks of `n` items riding a belt at each speed in turn, looked at every `dt` s; with
+    `stuck`, one more that never moves (held against a guide)."""
+    p = np.c_[rng.uniform(-1.0, 0.0, n), rng.uniform(0.2, 0.7, n), np.full(n, 0.8)]
+    looks = []
+    for k, v in enumerate(speeds):
+        p = p + [v * dt, 0.0, 0.0]
+        seen = p + rng.normal(0, 0.003, p.shape)
+        tracks = [Track(q, k * dt) for q in seen]
+        if stuck:
+            tracks.append(Track(np.array([0.3, 0.1, 0.8]), k * dt))
+        looks.append(tracks)
+    return looks
+
+
+@pytest.mark.parametrize("new_speed, dt", [(0.29, 1.5), (0.27, 3.0)])
+def test_belt_speed_follows_a_jump_at_the_next_look(new_speed, dt):
+    """A jump of 45 %, beyond the samples' 30 % gate; one of 35 %, within it, but with looks 3 s
+    apart, where no item is where the old speed puts it (seed 7000's jump to 0.278 m/s)."""
+    rng = np.random.default_rng(1)
+    belt = BeltSpeed()
+    belt.start(0.2)
+    speeds = [0.2] * 4 + [new_speed] * 4
+    looks = _looks(speeds, rng, dt=dt)
+    changes = []
+    for prev, now in zip(looks, looks[1:]):
+        _, changed = belt.refine(prev, now)
+        changes.append(changed is not None)
+    assert belt.speed == pytest.approx(new_speed, abs=0.005)
+    assert changes == [False, False, False, True, False, False, False]
+
+
+def test_belt_speed_is_not_dragged_off_by_an_item_that_does_not_ride():
+    rng = np.random.default_rng(2)
+    belt = BeltSpeed()
+    belt.start(0.2)
+    looks = _looks([0.2] * 8, rng, n=3, stuck=True)
+    for prev, now in zip(looks, looks[1:]):
+        _, changed = belt.refine(prev, now)
+        assert changed is None
+    assert belt.speed == pytest.approx(0.2, abs=0.005)
+    # Nor is an item in the hand, above the belt, taken for one on it.
+    held = [Track(np.array([0.0, 0.4, 1.2]), 0.0)], [Track(np.array([1.0, 0.4, 1.2]), 1.0)]
+    _, changed = belt.refine(*held, top_z=1.0)
+    assert changed is None and belt.speed == pytest.approx(0.2, abs=0.005)

@@ -21,7 +21,7 @@ chosen by adjusted R²) so that both can be compared.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -96,8 +96,12 @@ class Track:
         return self.p_W + (t - self.t_seen) * v
 
 
+TRACK_RADIUS_M = 0.06  # an item of a look this near where the previous look's will be is it
+
+
 def with_velocities(
-    prev: list[Track], now: list[Track], speed: float, along_W=(1.0, 0.0, 0.0), radius_m=0.06
+    prev: list[Track], now: list[Track], speed: float, along_W=(1.0, 0.0, 0.0),
+    radius_m: float = TRACK_RADIUS_M,
 ) -> list[Track]:
     """The tracks of a new look, each given the velocity its own move since the previous look
     shows, where an item of that look, carried on at the belt's speed, lands within `radius_m`
@@ -115,6 +119,60 @@ def with_velocities(
         v[2] = 0.0  # a centre's height changes with the side the camera sees
         now[j] = Track(now[j].p_W, now[j].t_seen, now[j].label, v)
     return now
+
+
+class BeltSpeed:
+    """The belt's speed as the robot estimates it, look after look.
+
+    Items seen twice give samples of their along-belt speed; the estimate is the median of the
+    recent ones. A sample more than `gate` off the estimate is left out: an item stuck against
+    another moves at no belt speed, and a few of those would drag the median along. But items
+    are matched with their previous look where the estimate says they will be, within
+    TRACK_RADIUS_M: once the belt changes speed, the looks further apart than a second or two
+    (the arm missing the items it was timed for) match none of them, and the estimate is never
+    refined again. So each pair of looks is also measured as the run's first one is
+    (`estimate_belt_speed`, the move most items agree on): where that explains more of the items
+    seen in both, at least two, than the estimate does, and the two speeds' predictions lie
+    apart by half the matching radius or more, the belt has changed, and the estimate starts
+    again from it."""
+
+    def __init__(self, gate: float = 0.3, gate_floor_m_s: float = 0.02, window: int = 30):
+        self.speed = 0.0
+        self.gate, self.gate_floor, self.window = gate, gate_floor_m_s, window
+        self.samples: list[float] = []
+
+    def within_gate(self, v: float) -> bool:
+        return abs(v - self.speed) <= self.gate * self.speed + self.gate_floor
+
+    def start(self, speed: float) -> None:
+        self.speed, self.samples = float(speed), []
+
+    def refine(self, prev: list[Track], now: list[Track], top_z: float = np.inf,
+               along_W=(1.0, 0.0, 0.0)):  # fmt: skip
+        """`now` with velocities from `prev` (`with_velocities`) and the estimate refined from
+        the tracks lower than `top_z` (one in the hand moves at the arm's speed); also the two
+        looks' own estimate where the belt changed speed between them (None if it did not)."""
+        now = with_velocities(prev, now, self.speed, along_W)
+        e = np.asarray(along_W, float) / np.linalg.norm(along_W)
+        low_prev = [t for t in prev if t.p_W[2] < top_z]
+        low_now = [t for t in now if t.p_W[2] < top_z]
+        changed = None
+        if low_prev and low_now and now[0].t_seen - prev[0].t_seen >= 0.3:
+            dt = now[0].t_seen - prev[0].t_seen
+            est = estimate_belt_speed(np.array([t.p_W for t in low_prev]),
+                                      np.array([t.p_W for t in low_now]), dt, e)  # fmt: skip
+            matched = sum(t.v_W is not None for t in low_now)
+            if (est is not None and est.pairs >= 2 and est.pairs > matched
+                    and abs(est.speed - self.speed) * dt >= TRACK_RADIUS_M / 2):  # fmt: skip
+                self.start(est.speed)
+                now = with_velocities(prev, [replace(t, v_W=None) for t in now], self.speed, e)
+                changed = est
+        self.samples += [float(t.v_W @ e) for t in now
+                         if t.v_W is not None and t.p_W[2] < top_z
+                         and self.within_gate(float(t.v_W @ e))]  # fmt: skip
+        if len(self.samples) >= 3:
+            self.speed = float(np.median(self.samples[-self.window:]))
+        return now, changed
 
 
 def intercept(

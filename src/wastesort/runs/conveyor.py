@@ -30,7 +30,7 @@ from wastesort.grasp.hand import robotiq_2f85
 from wastesort.grasp.planners import plan
 from wastesort.motion.trajectory import plan_joint_move
 from wastesort.perceive.occlusion import MAX_OCCLUDED
-from wastesort.perceive.tracking import Track, estimate_belt_speed, with_velocities
+from wastesort.perceive.tracking import BeltSpeed, Track, estimate_belt_speed
 from wastesort.perceive.vlm import VlmSettings
 from wastesort.skills.arc_throw import arc_toss, arcs_for
 from wastesort.skills.pick import ToolMoves, follow, pick_moving, solve_in_branch
@@ -170,13 +170,16 @@ class ConveyorRun:
         self.stats = {"grasps_attempted": 0, "grasps_succeeded": 0, "released": 0, "dropped": 0,
                       "idle_s": 0.0}  # fmt: skip
         self.misses: list[Track] = []  # items a grasp missed, as tracked when it was tried
-        self.speed = 0.0  # the belt's, as the robot estimates it
-        self.samples: list[float] = []  # along-belt velocities of items seen twice
+        self.belt = BeltSpeed()  # the belt's speed, as the robot estimates it
         self.prev: Seen | None = None
         self.ledger.keep_up(progress)
         self.invariants = Invariants(self.st, self.ledger, self.log)
         self.invariants.keep_up()
         self.faults.keep_up(st, belt_estimate=lambda: self.speed)
+
+    @property
+    def speed(self) -> float:
+        return self.belt.speed
 
     def look(self) -> Seen:
         """A look, its tracks given velocities from the previous look, the belt speed refined:
@@ -185,18 +188,13 @@ class ConveyorRun:
         return self._take(self.prev, self.eyes.look())
 
     def _take(self, prev: Seen | None, now: Seen) -> Seen:
-        if prev is not None:
-            now.tracks = with_velocities(prev.tracks, now.tracks, self.speed)
-        # Items on the belt only (one in the hand moves at the arm's speed), gated by the
-        # estimate so far: one stuck against another moves at no belt speed, and a few of those
-        # would drag the median along.
-        v0, top = self.speed, self.st.belt.top_z + 0.12
-        self.samples += [
-            float(t.v_W[0]) for t in now.tracks
-            if t.v_W is not None and t.p_W[2] < top and abs(t.v_W[0] - v0) <= 0.3 * v0 + 0.02
-        ]  # fmt: skip
-        if len(self.samples) >= 3:
-            self.speed = float(np.median(self.samples[-30:]))
+        # Items on the belt only: one in the hand moves at the arm's speed.
+        top = self.st.belt.top_z + 0.12
+        now.tracks, changed = self.belt.refine([] if prev is None else prev.tracks, now.tracks,
+                                               top)  # fmt: skip
+        if changed is not None:
+            self.log.add(self.d.time, "belt_speed", speed=round(changed.speed, 4),
+                         pairs=changed.pairs, changed=True)  # fmt: skip
         if self.cfg.item_velocity == "belt":
             now.tracks = [replace(t, v_W=None) for t in now.tracks]
         self.prev = now
@@ -221,7 +219,7 @@ class ConveyorRun:
                 np.array([t.p_W for t in now.tracks]).reshape(-1, 3),
                 now.t - first.t,
             )
-        self.speed = est.speed if est is not None else 0.0
+        self.belt.start(est.speed if est is not None else 0.0)
         self.log.add(self.d.time, "belt_speed", speed=round(self.speed, 4),
                      pairs=est.pairs if est else 0)  # fmt: skip
         return self._take(first, now)
