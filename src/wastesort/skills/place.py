@@ -109,8 +109,12 @@ def place(
         return PlaceOutcome(False, "no reachable drop point over the bin")
     # The straight way would press the wrist into the gripper, and the servo would push on at
     # its torque limit (seed 7005): go round by the ready pose facing the bin; a held item
-    # hanging below the hand met a bin's wall the hand cleared (seed 9307): rise first.
-    vias = itertools.chain([[]], _rises(drive, q0), [[ready_facing(station, target.p_W)]])
+    # hanging below the hand met a bin's wall the hand cleared (seed 9307): rise first. From the
+    # floor to the bins on a robot's back, every one of those swept the held item through the
+    # chassis or another bin (seed 9311): rise, cross over the bin, and come down onto it.
+    vias = itertools.chain([[]], _rises(drive, q0), [[ready_facing(station, target.p_W)]],
+                           (up + over for up in _rises(drive, q0)
+                            for over in _rises(drive, pose[0])))  # fmt: skip
     drive.ik.hold(held)
     try:
         moves = clear_way(drive, ([q0, *via, pose[0]] for via in vias), qd0, qdd0,

@@ -74,7 +74,7 @@ class FloorStation:
         # The arm's plans are checked against the bins it carries: on the way back from a drop
         # the open hand swept through a bin's wall, which shut the fingers past each other
         # (seed 9308), and every later grasp read as held.
-        carried = functools.partial(add_bins, layout=layout)
+        carried = functools.partial(add_carried_parts, layout=layout)
         drive = drive_arm(scene, arm, layout.arm_ready, attach, mount, carried=carried)
         for it in items:  # lie each item down at its real size, now that sizes are known
             ext = np.asarray(it.extents)
@@ -184,6 +184,21 @@ def add_bins(parent: mujoco.MjsBody, layout: FloorLayout) -> list[BinSite]:
                 (bx, by - 0.01, 0.22))  # fmt: skip
         for i, k in enumerate((Bin.PAPER, Bin.METAL, Bin.PLASTIC))
     ]
+
+
+# The chassis as the arm's plans are checked against it: its top this far under the plate the
+# arm stands on, which the arm's first link sits on and would otherwise touch in every pose.
+CHASSIS_CHECK_SUNK_M = 0.01
+
+
+def add_carried_parts(parent: mujoco.MjsBody, layout: FloorLayout) -> list[BinSite]:
+    """What the arm must not touch on its own base, in the base frame: the bins and the chassis.
+    A bottle carried from the floor to the bins swung through the chassis's front, was knocked
+    out of the hand, and the arm whipped past its joint speeds (seeds 9309, 9311)."""
+    lx, ly = layout.base_footprint
+    h = layout.base_height - BASE_CLEARANCE_M - CHASSIS_CHECK_SUNK_M
+    add_box(parent, "base/chassis", (lx, ly, h), (0, 0, BASE_CLEARANCE_M + h / 2))
+    return add_bins(parent, layout)
 
 
 def _gap_to_box(p: np.ndarray, box) -> float:
