@@ -80,3 +80,31 @@ def test_gpd_told_its_viewpoint_ranks_a_clear_hand_first():
     told = plan_gpd(seen, hand, GraspConstraints(support=FLOOR, viewpoint_W=eye))
     assert pad_in_hidden(blind.best.X_WG, hidden, hand)
     assert not pad_in_hidden(told.best.X_WG, hidden, hand)
+
+
+def test_a_lying_cartons_sides_drawn_down_give_a_top_grasp_that_straddles_it():
+    """A carton 7 cm across lying on the floor, seen from the robot's head camera, ahead and
+    above (its top and the side facing the camera): with its sides drawn down to the floor,
+    the grasp closing nearest its mid-height straddles it, both pads clear of it, below its
+    top; as seen, every hand closes within 1.5 cm of its top, on nothing (seed 9309)."""
+    from dataclasses import replace
+
+    from wastesort.grasp.hand import panda_hand
+    from wastesort.grasp.hidden import with_sides
+    from wastesort.runs.floor import mid_height_first
+
+    size = np.array([0.133, 0.07, 0.07])
+    eye = np.array([0.0, -0.9, 1.15])
+    seen = _seen_from(_box(tuple(size), n=20000), eye)
+    drawn = with_sides(seen, FLOOR)
+    assert len(drawn) > len(seen) and FLOOR.height(drawn).min() < 0.01
+    # Drawn straight down: nothing drawn outside the seen outline.
+    assert np.all(np.abs(drawn[:, :2]).max(0) <= np.abs(seen[:, :2]).max(0) + 1e-9)
+    hand, c = panda_hand(), GraspConstraints(support=FLOOR, viewpoint_W=eye, max_grasps=100)
+    as_seen = plan_gpd(seen, hand, c, rng=np.random.default_rng(0))
+    assert min(FLOOR.height(g.position[None])[0] for g in as_seen.grasps) > 0.055
+    drop = plan_gpd(seen, hand, replace(c, sides_drop=True), rng=np.random.default_rng(0))
+    first = mid_height_first(drop.grasps, seen, FLOOR)[0]
+    assert FLOOR.height(first.position[None])[0] < 0.045
+    x = np.abs(first.closing @ (np.eye(3) * size / 2))  # the carton's half extent across
+    assert x.sum() < hand.max_stroke / 2  # both pads outside it

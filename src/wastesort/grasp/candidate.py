@@ -52,6 +52,9 @@ class GraspConstraints:
     # Where the one camera that saw the cloud stands, if one did: then the space behind the cloud
     # is known to be unseen (`hidden.py`). None for clouds fused from several views.
     viewpoint_W: np.ndarray | None = field(default=None, repr=False)
+    # The item rests on the support, seen from above by the one camera: its sides drop from its
+    # top's outline to the support (`hidden.with_sides`), and the hidden space lies under it.
+    sides_drop: bool = False
 
     def with_obstacles(self, p_W: np.ndarray) -> np.ndarray:
         """The points a hand must not run into: the object's own and its neighbours'."""

@@ -45,7 +45,7 @@ from .candidate import (
     no_grasp,
 )
 from .hand import HandGeometry
-from .hidden import clear_first, hidden_behind
+from .hidden import clear_first, hidden_behind, with_sides
 from .scorer import FEATURES, load_weights, score
 
 
@@ -101,6 +101,20 @@ def top_centre_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndar
     c = p.mean(0)
     e1, e2, up = support.basis().T
     return c + up * float(((p - c) @ up).max()), np.stack([up, e1, e2], 1)  # b = a × n
+
+
+def footprint_top_frame(p: np.ndarray, support: Plane) -> tuple[np.ndarray, np.ndarray]:
+    """A sample at the object's top over the centre of its footprint rectangle on the support,
+    its frame's normal the support's and its closing axis across the rectangle's narrow side.
+    On a lying carton 70 mm across, a hand straddling it clears each side by 2.5 mm in the
+    search's 75 mm: the top centre over the cloud's centroid, 2 mm off the middle, with the
+    closing axis of the cloud's spread, 2° off the sides, left no hand there (seed 9309)."""
+    centre, sides = footprint(p, support)
+    e = support.basis()[:, :2]
+    up = support.n
+    closing = e @ sides[0][1]
+    top = e @ centre + up * (support.d + float(support.height(p).max()))
+    return top, np.stack([up, closing, np.cross(up, closing)], 1)
 
 
 def wall_frames(frames: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -217,7 +231,13 @@ def push_depths(
     reach = hand.pad_reach(width)
     slab = near & (x >= width / 2) & (x <= width / 2 + hand.finger_thickness)
     ahead = np.where(slab, z - reach, np.inf)  # a pad's leading edge meets the point after this
-    overlap = np.logical_or.reduceat((ahead < 0) & (ahead > -hand.finger_depth), starts)
+    # A hand starts just above its sample, which may lie on a side under the object's top: a
+    # point over a pad, along the finger up to the palm, is as much in the way as one on it
+    # (with a lying carton's sides drawn down, a finger inside the carton under its top was
+    # taken, seed 9309).
+    overlap = np.logical_or.reduceat(
+        (ahead < 0) & (ahead > -hand.finger_depth - hand.palm_room), starts
+    )
     out = np.minimum.reduceat(np.where(ahead >= 0, ahead, np.inf), starts)
     inner = np.where(near & (x < width / 2), z - reach + hand.finger_depth + hand.palm_room, np.inf)
     out = np.minimum(out, np.minimum.reduceat(inner, starts))
@@ -362,6 +382,9 @@ def plan_gpd(
     p_W, why = clean_cloud(p_W)
     if why:
         return no_grasp(why)
+    drop = constraints.sides_drop and constraints.support is not None
+    if drop:
+        p_W = with_sides(p_W, constraints.support)
     # Wider than the open gap across every heading seen from above, the object can only be
     # held by a part of it: a rim, a wall, a handle.
     narrowest = (
@@ -389,6 +412,9 @@ def plan_gpd(
             [frames, wall_frames(frames[wall], up), across_object_frames(F_top[None], p)]
         )
         samples = np.concatenate([samples, samples[wall], top[None]])
+        if drop:
+            top, F_top = footprint_top_frame(p, constraints.support)
+            frames, samples = np.concatenate([frames, F_top[None]]), np.vstack([samples, top])
     X, feats = candidate_hands(p, n, frames, samples, hand, constraints, settings)
     if wide and len(X):
         keep = pads_meet_faces(X, p, n, hand)
@@ -403,7 +429,9 @@ def plan_gpd(
         return no_grasp("no collision-free hand holds points in its closing region")
     probs = score(feats, weights)
     order = distinct(np.argsort(-probs), X)
-    if constraints.viewpoint_W is not None:
+    # Sides drawn down to the support leave no hidden space a pad could come down into unseen:
+    # the seen top and the drawn sides bound the item, and beyond them lies the support.
+    if constraints.viewpoint_W is not None and not drop:
         hidden = hidden_behind(p, constraints.viewpoint_W, constraints.support)
         keep = constraints.max_grasps
         order = clear_first(order, X, hidden, hand, keep, LOOK_PER_GRASP * keep)

@@ -29,6 +29,38 @@ def hidden_behind(p_W: np.ndarray, p_W_eye: np.ndarray, support: Plane | None = 
     return h if support is None else h[support.height(h) > 0.002]
 
 
+FOOTPRINT_CELL_M = 0.004  # GPD's voxel
+
+
+def _footprint_cells(p_W: np.ndarray, B: np.ndarray):
+    """The support-plane cells (FOOTPRINT_CELL_M) the points fall in, as (a grid of the cells
+    any point falls in, each point's cell index in that grid, the grid's origin cell)."""
+    uv = np.floor(p_W @ B / FOOTPRINT_CELL_M)
+    lo = uv.min(0) - 1
+    ij = (uv - lo).astype(int)
+    grid = np.zeros(ij.max(0) + 2, bool)
+    grid[tuple(ij.T)] = True
+    return grid, ij, lo
+
+
+def with_sides(p_W: np.ndarray, support: Plane) -> np.ndarray:
+    """The cloud of an item lying on the support, seen from above by one camera, with its sides
+    drawn straight down from its outline to the support: each point in an outline cell of the
+    plan view (FOOTPRINT_CELL_M) repeated every FOOTPRINT_CELL_M under it. The camera sees a
+    carton's or a box's top, and their sides not at all where they face away: a top grasp
+    straddling the item then has nothing in its closing region, and every hand left closes over
+    the top and shuts on nothing (seed 9309, a lying carton 70 mm across in 79 mm of stroke)."""
+    grid, ij, _ = _footprint_cells(p_W, support.basis()[:, :2])
+    inner = grid.copy()
+    inner[1:-1, 1:-1] &= grid[:-2, 1:-1] & grid[2:, 1:-1] & grid[1:-1, :-2] & grid[1:-1, 2:]
+    edge = p_W[(grid & ~inner)[tuple(ij.T)]]
+    h = support.height(edge)
+    steps = np.arange(FOOTPRINT_CELL_M, max(float(h.max(initial=0.0)), 0.0), FOOTPRINT_CELL_M)
+    down = edge[:, None] - steps[None, :, None] * support.n  # (points, steps, 3)
+    below = (h[:, None] - steps[None]) > FOOTPRINT_CELL_M / 2
+    return np.vstack([p_W, down[below]])
+
+
 def pad_in_hidden(X_WG: np.ndarray, hidden_W: np.ndarray, hand: HandGeometry) -> bool:
     """Whether an open pad of the hand at X_WG lies in hidden space."""
     q = (hidden_W - X_WG[:3, 3]) @ X_WG[:3, :3]

@@ -265,7 +265,7 @@ class FloorRun:
         others = [o.p_W for o in seen.objects if o is not target.object]
         cons = GraspConstraints(support=self.eyes.settings.support, viewpoint_W=self.eyes.p_W_eye,
                                 obstacles_W=np.vstack(others) if others else None,
-                                max_grasps=GRASPS_RANKED)  # fmt: skip
+                                max_grasps=GRASPS_RANKED, sides_drop=True)  # fmt: skip
         got = plan("gpd", target.object.p_W, self.hand, cons, target.sample_points_W,
                    rng=np.random.default_rng([self.cfg.seed, self.eyes.looks]))  # fmt: skip
         ranked = mid_height_first(got.grasps, target.sample_points_W, self.eyes.settings.support)
