@@ -204,6 +204,7 @@ class Ledger:
         self._sweeps = 0
         catch = getattr(station, "catch_bin", None)
         self.sorting_bins = [b for b in station.scene.bins if b is not catch]
+        self.hand = hand_bodies(station)
         self.bin_names = {b.bin.value for b in self.sorting_bins}
         self.sync()
 
@@ -285,7 +286,12 @@ class Ledger:
             if site is not None and resting:
                 lot.landed_in = site.name
                 self._final(lot, "sorted" if site.bin.value == lot.bin else "wrong_bin", d.time)
-            elif resting and not in_play or d.time - lot.t_release > FLIGHT_MOST_S:
+            elif d.time - lot.t_release > FLIGHT_MOST_S or (
+                resting and not in_play and not self._touches_hand(lot.item)
+            ):
+                # Still in the open hand, at rest with it, the item has not come down anywhere
+                # yet: a cup wedged between the open fingers over a bin on the floor robot's back
+                # was booked as missed there (seed 9317), before the hand moved off.
                 self._final(lot, "missed", d.time)
 
     def _landing(self, lot: Lot, p: np.ndarray) -> None:
@@ -302,6 +308,14 @@ class Ledger:
         if prev[2] >= rim_z > p[2]:
             at = prev + (prev[2] - rim_z) / (prev[2] - p[2]) * (p - prev)
             lot.landing_error_m = round(float(np.hypot(*(at - p_B)[:2])), 4)
+
+    def _touches_hand(self, item: int) -> bool:
+        sc = self.st.scene
+        d, body = sc.data, int(sc.item_body[item])
+        b1 = sc.model.geom_bodyid[d.contact.geom1]
+        b2 = sc.model.geom_bodyid[d.contact.geom2]
+        hand = np.array(sorted(self.hand))
+        return bool(np.any(((b1 == body) & np.isin(b2, hand)) | ((b2 == body) & np.isin(b1, hand))))
 
     def landing_errors(self) -> list[float]:
         return [lot.landing_error_m for lot in self.lots if lot.landing_error_m is not None]
@@ -394,3 +408,16 @@ def fraction(k: int, n: int) -> float | None:
 def median(values, digits: int = 4) -> float | None:
     """The median, rounded; None of nothing."""
     return round(float(np.median(values)), digits) if len(values) else None
+
+
+def hand_bodies(station) -> set[int]:
+    """The bodies of the arm's wrist and what hangs from it (the gripper), in the station's
+    model: an item touching one is in the hand or on it."""
+    m = station.scene.model
+    unit = station.drive.unit
+    wrist = int(m.jnt_bodyid[m.joint(unit.joints[-1]).id])
+    out = {wrist}
+    for b in range(wrist + 1, m.nbody):  # MuJoCo numbers a body's subtree after it
+        if int(m.body_parentid[b]) in out:
+            out.add(b)
+    return out
