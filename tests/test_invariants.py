@@ -51,3 +51,27 @@ def test_an_item_returned_to_the_pool_twice_is_in_it_once():
     st.park(item)
     st.park(item)
     assert st.parked.count(item) == 1
+
+
+def test_an_item_let_go_of_but_still_in_the_hand_is_not_booked_until_it_comes_down():
+    """Released (the open command out) while the pads still hold it, at rest with the floor
+    robot's hand at its ready pose, an item is in no bin and off the floor: it is not booked
+    missed until it has left the hand and come to rest."""
+    from wastesort.bench.throw_grid import hand_over
+    from wastesort.runs.ledger import FloorFlow
+
+    st = stations.build("floor", station_layout("floor"), 1)
+    ledger = Ledger(st, EventLog(), FloorFlow(st))
+    item = st.scene.items[0].id
+    assert hand_over(st, item, 3.0)
+    lot = ledger.lot_of(item)
+    ledger.released(lot, ledger.sorting_bins[0].name, lot.bin)
+    for _ in range(10):
+        st.run(0.05)
+        ledger.watch()
+    assert ledger._touches_hand(item) and lot.fate is None
+    st.drive.gripper.open(st.scene.data)
+    for _ in range(round(7.0 / 0.05)):  # past FLIGHT_MOST_S, it comes to some fate
+        st.run(0.05)
+        ledger.watch()
+    assert not ledger._touches_hand(item) and lot.fate is not None
