@@ -53,7 +53,7 @@ class GraspConstraints:
     # is known to be unseen (`hidden.py`). None for clouds fused from several views.
     viewpoint_W: np.ndarray | None = field(default=None, repr=False)
     # The item rests on the support, seen from above by the one camera: its sides drop from its
-    # top's outline to the support (`hidden.with_sides`), and the hidden space lies under it.
+    # top's outline to the support (`hidden.with_sides`), which bound what the camera cannot see.
     sides_drop: bool = False
 
     def with_obstacles(self, p_W: np.ndarray) -> np.ndarray:

@@ -32,15 +32,14 @@ def hidden_behind(p_W: np.ndarray, p_W_eye: np.ndarray, support: Plane | None = 
 FOOTPRINT_CELL_M = 0.004  # GPD's voxel
 
 
-def _footprint_cells(p_W: np.ndarray, B: np.ndarray):
-    """The support-plane cells (FOOTPRINT_CELL_M) the points fall in, as (a grid of the cells
-    any point falls in, each point's cell index in that grid, the grid's origin cell)."""
+def _footprint_cells(p_W: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plan-view cells (FOOTPRINT_CELL_M, in the support's basis B) the points fall in: a
+    grid with a free cell round them, and each point's cell in it."""
     uv = np.floor(p_W @ B / FOOTPRINT_CELL_M)
-    lo = uv.min(0) - 1
-    ij = (uv - lo).astype(int)
+    ij = (uv - uv.min(0) + 1).astype(int)
     grid = np.zeros(ij.max(0) + 2, bool)
     grid[tuple(ij.T)] = True
-    return grid, ij, lo
+    return grid, ij
 
 
 def with_sides(p_W: np.ndarray, support: Plane) -> np.ndarray:
@@ -49,8 +48,8 @@ def with_sides(p_W: np.ndarray, support: Plane) -> np.ndarray:
     plan view (FOOTPRINT_CELL_M) repeated every FOOTPRINT_CELL_M under it. The camera sees a
     carton's or a box's top, and their sides not at all where they face away: a top grasp
     straddling the item then has nothing in its closing region, and every hand left closes over
-    the top and shuts on nothing (seed 9309, a lying carton 70 mm across in 79 mm of stroke)."""
-    grid, ij, _ = _footprint_cells(p_W, support.basis()[:, :2])
+    the top and shuts on nothing (seed 9309: a lying carton 70 mm across, in an 80 mm stroke)."""
+    grid, ij = _footprint_cells(p_W, support.basis()[:, :2])
     inner = grid.copy()
     inner[1:-1, 1:-1] &= grid[:-2, 1:-1] & grid[2:, 1:-1] & grid[1:-1, :-2] & grid[1:-1, 2:]
     edge = p_W[(grid & ~inner)[tuple(ij.T)]]
