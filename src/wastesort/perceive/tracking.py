@@ -157,8 +157,8 @@ class BeltSpeed:
         low_prev = [t for t in prev if t.p_W[2] < top_z]
         low_now = [t for t in now if t.p_W[2] < top_z]
         changed = None
-        if low_prev and low_now and now[0].t_seen - prev[0].t_seen >= 0.3:
-            dt = now[0].t_seen - prev[0].t_seen
+        dt = now[0].t_seen - prev[0].t_seen if prev and now else 0.0
+        if low_prev and low_now and dt >= 0.3:
             est = estimate_belt_speed(np.array([t.p_W for t in low_prev]),
                                       np.array([t.p_W for t in low_now]), dt, e)  # fmt: skip
             matched = sum(t.v_W is not None for t in low_now)

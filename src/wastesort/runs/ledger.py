@@ -314,8 +314,8 @@ class Ledger:
         d, body = sc.data, int(sc.item_body[item])
         b1 = sc.model.geom_bodyid[d.contact.geom1]
         b2 = sc.model.geom_bodyid[d.contact.geom2]
-        hand = np.array(sorted(self.hand))
-        return bool(np.any(((b1 == body) & np.isin(b2, hand)) | ((b2 == body) & np.isin(b1, hand))))
+        on = ((b1 == body) & np.isin(b2, self.hand)) | ((b2 == body) & np.isin(b1, self.hand))
+        return bool(np.any(on))
 
     def landing_errors(self) -> list[float]:
         return [lot.landing_error_m for lot in self.lots if lot.landing_error_m is not None]
@@ -410,9 +410,9 @@ def median(values, digits: int = 4) -> float | None:
     return round(float(np.median(values)), digits) if len(values) else None
 
 
-def hand_bodies(station) -> set[int]:
-    """The bodies of the arm's wrist and what hangs from it (the gripper), in the station's
-    model: an item touching one is in the hand or on it."""
+def hand_bodies(station) -> np.ndarray:
+    """The ids of the arm's wrist body and of what hangs from it (the gripper), in the
+    station's model: an item touching one is in the hand or on it."""
     m = station.scene.model
     unit = station.drive.unit
     wrist = int(m.jnt_bodyid[m.joint(unit.joints[-1]).id])
@@ -420,4 +420,4 @@ def hand_bodies(station) -> set[int]:
     for b in range(wrist + 1, m.nbody):  # MuJoCo numbers a body's subtree after it
         if int(m.body_parentid[b]) in out:
             out.add(b)
-    return out
+    return np.array(sorted(out))
