@@ -113,8 +113,7 @@ def place(
     # floor to the bins on a robot's back, every one of those swept the held item through the
     # chassis or another bin (seed 9311): rise, cross over the bin, and come down onto it.
     vias = itertools.chain([[]], _rises(drive, q0), [[ready_facing(station, target.p_W)]],
-                           (up + over for up in _rises(drive, q0)
-                            for over in _rises(drive, pose[0])))  # fmt: skip
+                           _over_the_drop(drive, q0, pose[0]))  # fmt: skip
     drive.ik.hold(held)
     try:
         moves = clear_way(drive, ([q0, *via, pose[0]] for via in vias), qd0, qdd0,
@@ -184,6 +183,16 @@ def back_to_ready(station, speed_fraction: float = SPEED_FRACTION) -> bool:
         follow(station, m, settle_s=0.0)
     follow(station, moves[-1], settle_s=0.1)
     return True
+
+
+def _over_the_drop(drive, q0: np.ndarray, q_drop: np.ndarray):
+    """[rise over q0, rise over q_drop] for each pair of CLEAR_RISES_M, as they are asked for:
+    up from where the arm stands, across, and down onto the drop; each rise's IK solved once."""
+    overs = None
+    for up in _rises(drive, q0):
+        overs = list(_rises(drive, q_drop)) if overs is None else overs
+        for over in overs:
+            yield up + over
 
 
 def _rises(drive, q0: np.ndarray):

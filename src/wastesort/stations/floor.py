@@ -136,15 +136,7 @@ def _add_mobile_base(
     base.add_joint(name="base/x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
     base.add_joint(name="base/y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0])
     base.add_joint(name="base/yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
-    chassis_h = hz - BASE_CLEARANCE_M
-    add_box(
-        base,
-        "base/chassis",
-        (lx, ly, chassis_h),
-        (0, 0, BASE_CLEARANCE_M + chassis_h / 2),
-        (0.85, 0.85, 0.85, 1),
-        mass=100.0,
-    )
+    add_chassis(base, layout, rgba=(0.85, 0.85, 0.85, 1), mass=100.0)
     r = 0.12
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         base.add_geom(
@@ -191,13 +183,19 @@ def add_bins(parent: mujoco.MjsBody, layout: FloorLayout) -> list[BinSite]:
 CHASSIS_CHECK_SUNK_M = 0.01
 
 
+def add_chassis(parent: mujoco.MjsBody, layout: FloorLayout, sunk_m: float = 0.0, **geom):
+    """The chassis box from BASE_CLEARANCE_M up to the plate the arm stands on (its top `sunk_m`
+    under it), in the base frame."""
+    lx, ly = layout.base_footprint
+    h = layout.base_height - BASE_CLEARANCE_M - sunk_m
+    return add_box(parent, "base/chassis", (lx, ly, h), (0, 0, BASE_CLEARANCE_M + h / 2), **geom)
+
+
 def add_carried_parts(parent: mujoco.MjsBody, layout: FloorLayout) -> list[BinSite]:
     """What the arm must not touch on its own base, in the base frame: the bins and the chassis.
     A bottle carried from the floor to the bins swung through the chassis's front, was knocked
     out of the hand, and the arm whipped past its joint speeds (seeds 9309, 9311)."""
-    lx, ly = layout.base_footprint
-    h = layout.base_height - BASE_CLEARANCE_M - CHASSIS_CHECK_SUNK_M
-    add_box(parent, "base/chassis", (lx, ly, h), (0, 0, BASE_CLEARANCE_M + h / 2))
+    add_chassis(parent, layout, CHASSIS_CHECK_SUNK_M)
     return add_bins(parent, layout)
 
 
